@@ -69,10 +69,10 @@ def format_result_value(result: PropertyResult) -> str:
 
 def precision_claim(result: PropertyResult) -> str:
     """A short claim for the Result line; the Method line says how it is known."""
-    reach = result.reach
-    if reach is None:
+    solved = result.solved
+    if solved is None:
         return "floating point"
-    precision = reach.precision
+    precision = solved.precision
     if precision.kind in ("sound", "verified") and precision.bound is not None:
         return f"error <= {precision.bound:.1e}"
     if precision.kind == "estimated" and precision.bound is not None:
@@ -83,8 +83,8 @@ def precision_claim(result: PropertyResult) -> str:
 
 
 def precision_text(result: PropertyResult) -> str:
-    if result.reach is not None:
-        return str(result.reach.precision)
+    if result.solved is not None:
+        return str(result.solved.precision)
     if result.bounded is not None:
         return f"{result.bounded.steps} steps of backward induction in floating point"
     return "unknown precision"
@@ -124,8 +124,8 @@ def policy_rows(result: PropertyResult) -> list[PolicyRow]:
 
 
 def _chosen_choices(result: PropertyResult) -> np.ndarray | None:
-    if result.reach is not None:
-        return result.reach.policy
+    if result.policy is not None:
+        return result.policy
     if result.bounded is not None:
         return result.bounded.first_choice
     return None
@@ -137,6 +137,8 @@ def _why_no_choice(result: PropertyResult, state: int, right: np.ndarray | None)
     left = result.prop.left_states
     if left is not None and not left[state]:
         return "path formula already false"
+    if result.reward is not None and result.reward.infinite[state]:
+        return "infinite reward" + (" under some policy" if result.reward.maximize else "")
     if result.values is not None and result.values[state] == 0:
         return "value 0 under every policy"
     if result.values is not None and result.values[state] == 1:
@@ -222,17 +224,15 @@ def _text_lines(
             if result.error.hint:
                 yield f"hint: {result.error.hint}"
             continue
-        reach = result.reach
-        if reach is not None:
-            yield (
-                f"Precomputation: yes = {int(reach.yes.sum())}, no = {int(reach.no.sum())}, "
-                f"maybe = {int(reach.maybe.sum())}"
-            )
-            yield f"Method: {reach.method}; {reach.precision}"
+        solved = result.solved
+        if solved is not None:
+            sizes = ", ".join(f"{k} = {v}" for k, v in precomputation(result).items())
+            yield f"Precomputation: {sizes}"
+            yield f"Method: {solved.method}; {solved.precision}"
         for note in result.notes:
             yield f"Note: {note}"
         yield f"Result: {format_result_value(result)}"
-        if result.prop.kind == "query":
+        if result.prop.bound is None:
             yield from _policy_lines(result, policy_mode)
 
 
@@ -260,7 +260,7 @@ def _policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
     for row in shown:
         action = row.action or "-"
         note = f"  ({row.note})" if row.note else ""
-        yield f"  {row.name:<{width}}  {action:<{action_width}}  {row.value:.6f}{note}"
+        yield f"  {row.name:<{width}}  {action:<{action_width}}  {_fixed(row.value)}{note}"
     if omitted:
         yield f"  ... {omitted} more rows (--json and --export-strategy have all of them)"
     if found is not None:
@@ -270,6 +270,10 @@ def _policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
             f"Route (most likely path under the policy): {route_text(mdp, path)}  "
             f"(probability of this path {probability:.6f})"
         )
+
+
+def _fixed(value: float) -> str:
+    return f"{value:.6f}" if np.isfinite(value) else format_float(value)
 
 
 def _reachable_under_policy(result: PropertyResult) -> np.ndarray:
@@ -340,29 +344,25 @@ def _json_property(result: PropertyResult) -> dict:
         entry["result"] = float(value)
         entry["result_exact"] = str(value)
     else:
-        entry["result"] = value
+        entry["result"] = json_number(value)
     entry["precision"] = precision_text(result)
-    if result.reach is not None:
-        reach = result.reach
-        entry["method"] = reach.method
-        entry["precision_kind"] = reach.precision.kind
-        entry["precision_bound"] = reach.precision.bound
-        entry["precomputation"] = {
-            "yes": int(reach.yes.sum()),
-            "no": int(reach.no.sum()),
-            "maybe": int(reach.maybe.sum()),
-        }
+    solved = result.solved
+    if solved is not None:
+        entry["method"] = solved.method
+        entry["precision_kind"] = solved.precision.kind
+        entry["precision_bound"] = solved.precision.bound
+        entry["precomputation"] = precomputation(result)
     assert result.values is not None
-    entry["values"] = [float(v) for v in result.values]
+    entry["values"] = [json_number(v) for v in result.values]
     if result.exact_values is not None:
         entry["values_exact"] = [str(v) for v in result.exact_values]
     if result.satisfied is not None:
         entry["satisfied"] = [bool(v) for v in result.satisfied]
     if result.notes:
         entry["notes"] = list(result.notes)
-    if prop.kind == "query" and _chosen_choices(result) is not None:
+    if prop.bound is None and _chosen_choices(result) is not None:
         entry["policy"] = [
-            {"state": row.name, "action": row.action, "value": row.value}
+            {"state": row.name, "action": row.action, "value": json_number(row.value)}
             for row in policy_rows(result)
         ]
         found = route(result)
@@ -370,6 +370,28 @@ def _json_property(result: PropertyResult) -> dict:
             entry["route"] = [prop.model.mdp.state_name(s) for s in found[0]]  # type: ignore[union-attr]
             entry["route_probability"] = found[1]
     return entry
+
+
+def json_number(value: float | None) -> float | str | None:
+    """JSON has no infinity: an infinite expected reward is written as PRISM prints it."""
+    if value is None:
+        return None
+    value = float(value)
+    if np.isinf(value):
+        return "Infinity" if value > 0 else "-Infinity"
+    return value
+
+
+def precomputation(result: PropertyResult) -> dict[str, int]:
+    """The sizes PRISM logs: yes/no/maybe for probabilities, target/inf/maybe for rewards."""
+    if result.reach is not None:
+        reach = result.reach
+        return {"yes": int(reach.yes.sum()), "no": int(reach.no.sum()),
+                "maybe": int(reach.maybe.sum())}  # fmt: skip
+    assert result.reward is not None
+    reward = result.reward
+    return {"target": int(reward.target.sum()), "inf": int(reward.infinite.sum()),
+            "maybe": int(reward.maybe.sum())}  # fmt: skip
 
 
 def strategy_text(result: PropertyResult) -> str:

@@ -191,6 +191,9 @@ def check_files(
             click.echo(f"Constants: {shown}")
         results = check_properties(chosen, options)
         runs.append(Run(values, model, results))
+        for result in results:
+            if result.error is not None:
+                click.echo(result.error.format(), err=True)
         if json_file != "-":
             click.echo(text_report(model, model_file, results, policy_mode), nl=False)
     if json_file is not None:

@@ -89,7 +89,11 @@ def storm_values_by_valuation(
         if isinstance(value, bool):
             values[key] = value
         else:
-            values[key] = Fraction(str(value.value)) if exact else float(value.value)
+            text = str(value.value) if exact else None
+            if text == "inf":  # an infinite expected reward
+                values[key] = float("inf")
+            else:
+                values[key] = Fraction(text) if text is not None else float(value.value)
     return values
 
 

@@ -145,18 +145,19 @@ def test_qvbs_reference_values(folder: str, model: str, props: str, constants: t
     data = json.loads(out)
     checked = 0
     for prop in data["properties"]:
-        if prop["kind"] == "reward":
-            assert "error" in prop  # reward properties come later
-            continue
         expected = reference[prop["name"]]
+        if prop["kind"] == "reward":  # floats from a linear solve (see test_rewards.py)
+            assert prop["result"] == pytest.approx(float(expected), rel=1e-9), prop["name"]
+            checked += 1
+            continue
         value = prop.get("result_exact", prop["result"])
         if isinstance(expected, bool):
             assert value is expected, prop["name"]
         else:
             assert Fraction(value) == expected, prop["name"]
         checked += 1
-    assert checked >= 1
-    assert code in (0, 2), err
+    assert checked == len(data["properties"])
+    assert code == 0, err
 
 
 # ---------------------------------------------------------------------------------------------

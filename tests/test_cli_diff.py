@@ -55,12 +55,20 @@ def test_fig3_exact_log_compares_fractions_exactly() -> None:
     assert "not compared" in out  # PRISM's exact engine refused the bounded until
 
 
-def test_consensus_k2_agrees_within_prisms_stated_error() -> None:
+def test_consensus_k2_probabilities_agree_rewards_beyond_prisms_estimate() -> None:
+    """PRISM's expected steps (74.9958 +/- 0.00075, 47.9983 +/- 0.00048) miss the exact 75 and
+    48 of the QVBS reference by more than its own estimate: ridegen flags them, and agrees once
+    a relative tolerance of 1e-4 is given."""
     code, out, _ = run("diff", *CONSENSUS, str(LOGS / "consensus.2.K2.log"))
+    assert code == 1, out
+    verdicts = {line.split(" [")[0]: line.split()[-1] for line in out.splitlines()
+                if " [K=2] " in line and not line.startswith(" ")}  # fmt: skip
+    assert verdicts == {"c1": "agree", "c2": "agree", "disagree": "agree",
+                        "steps_max": "DIFFERS", "steps_min": "DIFFERS"}  # fmt: skip
+    assert "steps_max [K=2]: differs by 0.0042, outside PRISM's estimated error" in out
+    code, out, _ = run("diff", *CONSENSUS, str(LOGS / "consensus.2.K2.log"), "--tol", "1e-4")
     assert code == 0, out
-    for name in ("c1 [K=2]", "c2 [K=2]", "disagree [K=2]"):
-        line = next(line for line in out.splitlines() if line.startswith(name))
-        assert line.rstrip().endswith("agree"), line
+    assert "5 agree, 0 differ" in out
 
 
 def test_consensus_sweep_beyond_prisms_estimate() -> None:
@@ -84,7 +92,7 @@ def test_consensus_sweep_beyond_prisms_estimate() -> None:
 def test_csma_agrees() -> None:
     code, out, _ = run("diff", *CSMA, str(LOGS / "csma.2-2.log"))
     assert code == 0, out
-    assert "3 agree, 0 differ" in out
+    assert "5 agree, 0 differ" in out  # two probabilities, two expected times, one bound
 
 
 def test_an_altered_log_differs(tmp_path: Path) -> None:
@@ -138,7 +146,8 @@ def fake_prism(tmp_path: Path, log: Path) -> Path:
 
 def test_runs_an_installed_prism(tmp_path: Path) -> None:
     launcher = fake_prism(tmp_path, LOGS / "consensus.2.K2.log")
-    code, out, err = run("diff", *CONSENSUS, "--prism", str(launcher), "--const", "K=2")
+    code, out, err = run("diff", *CONSENSUS, "--prism", str(launcher), "--const", "K=2",
+                         "--tol", "1e-4")  # fmt: skip
     assert code == 0, out + err
     assert (tmp_path / "args.txt").read_text().endswith("-const K=2")
     assert "disagree [K=2]" in out

@@ -17,9 +17,16 @@ from fractions import Fraction
 import numpy as np
 
 from ridegen.check.reach import BoundedResult, ReachabilityResult, bounded_until, until
+from ridegen.check.rewards import (
+    BoundedRewardResult,
+    RewardResult,
+    cumulative_reward,
+    instantaneous_reward,
+    reachability_reward,
+)
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
-from ridegen.pctl import Property, Until
+from ridegen.pctl import Cumulative, Instantaneous, Property, Until
 
 COMPARE: dict[str, Callable[[object, object], bool]] = {
     ">=": operator.ge,
@@ -46,7 +53,8 @@ class PropertyResult:
     values: np.ndarray | None = None
     exact_values: list[Fraction] | None = None
     reach: ReachabilityResult | None = None
-    bounded: BoundedResult | None = None
+    bounded: BoundedResult | BoundedRewardResult | None = None
+    reward: RewardResult | None = None
     satisfied: np.ndarray | None = None
     error: RidegenError | None = None
     seconds: float = 0.0
@@ -77,7 +85,16 @@ class PropertyResult:
 
     @property
     def policy(self) -> np.ndarray | None:
-        return self.reach.policy if self.reach is not None else None
+        """The stationary policy attaining the values (not for step-bounded properties)."""
+        if self.reach is not None:
+            return self.reach.policy
+        if self.reward is not None:
+            return self.reward.policy
+        return None
+
+    @property
+    def solved(self) -> ReachabilityResult | RewardResult | None:
+        return self.reach if self.reach is not None else self.reward
 
 
 def check_property(prop: Property, options: Options) -> PropertyResult:
@@ -89,9 +106,7 @@ def check_property(prop: Property, options: Options) -> PropertyResult:
     try:
         _solve(mdp, prop, options, outcome)
     except RidegenError as e:
-        if e.line is None:
-            e.line, e.column = prop.line, prop.column
-        outcome.error = e
+        outcome.error = prop.error(e)
     outcome.seconds = time.perf_counter() - clock
     return outcome
 
@@ -102,10 +117,9 @@ def check_properties(properties: list[Property], options: Options) -> list[Prope
 
 def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:
     if prop.kind == "reward":
-        raise RidegenError(
-            f"reward properties ({prop.text}) are not supported yet",
-            hint="ridegen checks P operators; use PRISM or Storm for R{...} properties",
-        )
+        _solve_reward(mdp, prop, outcome)
+        _decide_bound(prop, outcome)
+        return
     path = prop.path
     if not isinstance(path, Until):
         raise RidegenError(f"the path formula of {prop.text} is not supported")
@@ -132,8 +146,37 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
         )
         outcome.values = outcome.reach.values
         outcome.exact_values = outcome.reach.exact_values
-    if prop.kind == "bound":
-        assert prop.bound is not None
+    _decide_bound(prop, outcome)
+
+
+def _solve_reward(mdp: MDP, prop: Property, outcome: PropertyResult) -> None:
+    assert prop.model is not None and prop.reward is not None
+    state_rewards, action_rewards = prop.model.rewards[prop.reward]
+    maximize = prop.direction == "max"
+    path = prop.path
+    if isinstance(path, Until):
+        assert prop.right_states is not None
+        outcome.reward = reachability_reward(
+            mdp, state_rewards, action_rewards, prop.right_states, maximize
+        )
+        outcome.values = outcome.reward.values
+    elif isinstance(path, Cumulative):
+        outcome.bounded = cumulative_reward(
+            mdp, state_rewards, action_rewards, path.step_bound, maximize
+        )
+        outcome.values = outcome.bounded.values
+    elif isinstance(path, Instantaneous):
+        outcome.bounded = instantaneous_reward(mdp, state_rewards, path.step, maximize)
+        outcome.values = outcome.bounded.values
+    else:
+        raise RidegenError(
+            f"total rewards ({prop.text}) are not supported",
+            hint="use R[ F b ] (until b is reached) or R[ C<=k ] (within k steps)",
+        )
+
+
+def _decide_bound(prop: Property, outcome: PropertyResult) -> None:
+    if prop.bound is not None:
         relation, threshold = prop.bound
         compare = COMPARE[relation]
         if outcome.exact_values is not None:
@@ -147,8 +190,8 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
 
 def _note_close_call(outcome: PropertyResult, threshold: float) -> None:
     """A floating value within its precision of the bound cannot decide it reliably."""
-    reach = outcome.reach
-    bound = reach.precision.bound if reach is not None else None
+    solved = outcome.solved
+    bound = solved.precision.bound if solved is not None else None
     value = outcome.initial_value
     if value is None:
         return

@@ -80,6 +80,13 @@ class Property:
     right_states: np.ndarray | None = None
     expression: Expr | None = field(default=None, repr=False)
     model: Model | None = field(default=None, repr=False)
+    source: SourceText | None = field(default=None, repr=False)
+
+    def error(self, e: RidegenError) -> RidegenError:
+        """An error about this property, placed at it in its file where it says nothing else."""
+        if e.file is None and e.line is None and self.source is not None:
+            return self.source.error(e.message, self.line, self.column, e.hint)
+        return e
 
     @property
     def full_text(self) -> str:
@@ -252,7 +259,13 @@ class _Resolver:
     def _property(self, decl: ast.PropertyDecl) -> Property:
         expr = ex.strip_parens(decl.value)
         text = ex.to_prism(decl.value)
-        common = {"name": decl.name, "text": text, "line": decl.line, "column": decl.column}
+        common = {
+            "name": decl.name,
+            "text": text,
+            "line": decl.line,
+            "column": decl.column,
+            "source": self.source,
+        }
         if type(expr) is ast.ProbabilityOp:
             return self._probability(expr, decl, common)
         if type(expr) is ast.RewardOp:

@@ -1,0 +1,181 @@
+"""Expected rewards: R{r}max=? / R{r}min=? [ F b ], [ C<=k ] and [ I=k ] on an MDP.
+
+Reachability rewards follow PRISM's semantics: the reward accumulated until b is reached
+(state rewards of the states left, action rewards of the choices taken), infinite from a state
+where the policy may miss b. The precomputation gives the states of infinite reward --
+Rmax: where some policy misses b with positive probability (not Prob1A); Rmin: where every
+policy does (not Prob1E) -- and the rest is a stochastic shortest-path problem solved by policy
+iteration with sparse linear solves:
+
+- Rmax: every policy reaches b with probability 1 from the remaining states, so every policy
+  is proper and classic policy iteration converges;
+- Rmin: choices that may lead to infinite reward are excluded, the iteration starts from a
+  policy that reaches b (the attractor), and a state only switches to a strictly better
+  choice. With non-negative rewards that keeps every policy proper: a closed class of the new
+  chain away from b would have to contain a switched state, and summing its Bellman
+  inequalities over the class's stationary distribution gives 0 > (expected reward) >= 0.
+  So zero-reward loops, which make PRISM warn "hasn't checked for zero-reward loops", cannot
+  trap the result.
+
+The values reported are those of the returned policy, from its own linear solve, with the
+solve's error bound and the largest Bellman residual (as for probabilities).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ridegen.check.graph import prob1a, prob1e
+from ridegen.check.iterate import Precision
+from ridegen.check.policy import ChainSolver, attractor, maybe_system
+from ridegen.errors import RidegenError
+from ridegen.mdp import MDP
+
+RELATIVE_TOLERANCE = 1e-12
+"""A choice improves a state only by more than this, relative to the values' size."""
+
+MAX_ROUNDS = 10_000
+
+
+@dataclass
+class RewardResult:
+    """R{r}{max,min}=? [ F b ] in every state, and the policy attaining it."""
+
+    values: np.ndarray  # inf where the reward is infinite
+    policy: np.ndarray  # a global choice index per state; -1 at targets and infinite states
+    target: np.ndarray
+    infinite: np.ndarray
+    maybe: np.ndarray
+    maximize: bool
+    method: str
+    precision: Precision
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class BoundedRewardResult:
+    """R[ C<=k ] or R[ I=k ]: values over all states and the optimal first choice."""
+
+    values: np.ndarray
+    first_choice: np.ndarray
+    steps: int
+
+
+def choice_rewards(mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray) -> np.ndarray:
+    """The reward of taking each choice: its state's reward plus its action's."""
+    rewards = state_rewards[mdp.choice_state] + action_rewards
+    if np.any(rewards < 0) or np.any(state_rewards < 0):
+        raise RidegenError(
+            "negative rewards are not supported",
+            hint="ridegen, like PRISM's default engines, needs rewards >= 0",
+        )
+    return rewards
+
+
+def reachability_reward(
+    mdp: MDP,
+    state_rewards: np.ndarray,
+    action_rewards: np.ndarray,
+    target: np.ndarray,
+    maximize: bool,
+) -> RewardResult:
+    """The extremal expected reward accumulated until reaching ``target``."""
+    clock = time.perf_counter()
+    rewards = choice_rewards(mdp, state_rewards, action_rewards)
+    everywhere = np.ones(mdp.n_states, dtype=bool)
+    certain = prob1a(mdp, everywhere, target) if maximize else prob1e(mdp, everywhere, target)
+    infinite = ~certain
+    maybe = certain & ~target
+    values = np.where(infinite, np.inf, 0.0)
+    policy = np.full(mdp.n_states, -1, dtype=np.int64)
+    stats: dict = {
+        "target": int(target.sum()),
+        "infinite": int(infinite.sum()),
+        "maybe": int(maybe.sum()),
+        "precomputation_seconds": time.perf_counter() - clock,
+    }
+    if not maybe.any():
+        precision = Precision("exact", 0.0, "graph analysis alone: no state left to solve")
+        return RewardResult(values, policy, target, infinite, maybe, maximize, "graph",
+                            precision, stats)  # fmt: skip
+    system = maybe_system(mdp, target, maybe)
+    starts = mdp.transition_start[:-1]
+    risky = np.logical_or.reduceat(infinite[mdp.transition_target], starts)[system.choices]
+    rows = attractor(system, ~risky)
+    if np.any(rows < 0):
+        raise AssertionError("a state of Prob1 cannot reach the target")
+    costs = np.where(risky, np.inf, rewards[system.choices])
+    system = replace(system, to_yes=costs)
+    sign = 1.0 if maximize else -1.0
+    rounds = 0
+    while True:
+        rounds += 1
+        matrix, rhs = system.chain(rows)
+        solver = ChainSolver(matrix)
+        x, residual = solver.solve(rhs)
+        with np.errstate(invalid="ignore"):
+            q = system.q(x)
+        best = system.best(q, maximize)
+        tolerance = RELATIVE_TOLERANCE * max(1.0, float(np.abs(x).max(initial=0.0)))
+        improve = sign * (best - q[rows]) > tolerance
+        if not improve.any() or rounds >= MAX_ROUNDS:
+            break
+        attaining = q == best[system.row_state]
+        better = system.first_row(attaining & improve[system.row_state])
+        rows = np.where(improve, better, rows)
+    error_bound = solver.error_bound(residual)
+    bellman = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
+    converged = not improve.any()
+    statement = (
+        f"policy iteration: values of the returned policy by its own linear solve "
+        f"({solver.name}, error <= {error_bound:.1e}); no choice improves any state by more "
+        f"than {bellman:.1e}"
+    )
+    if not converged:
+        statement += f"; stopped after {MAX_ROUNDS} rounds still improving"
+    values[system.states] = x
+    policy[system.states] = system.choices[rows]
+    stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
+                 solve_seconds=time.perf_counter() - clock)  # fmt: skip
+    precision = Precision("verified" if converged else "none", error_bound, statement)
+    return RewardResult(values, policy, target, infinite, maybe, maximize, "pi", precision, stats)
+
+
+def cumulative_reward(
+    mdp: MDP,
+    state_rewards: np.ndarray,
+    action_rewards: np.ndarray,
+    steps: int,
+    maximize: bool,
+) -> BoundedRewardResult:
+    """R[ C<=k ]: the reward accumulated in the first k steps, by backward induction."""
+    rewards = choice_rewards(mdp, state_rewards, action_rewards)
+    return _induction(mdp, np.zeros(mdp.n_states), rewards, steps, maximize)
+
+
+def instantaneous_reward(
+    mdp: MDP, state_rewards: np.ndarray, steps: int, maximize: bool
+) -> BoundedRewardResult:
+    """R[ I=k ]: the state reward expected at step k, by backward induction."""
+    choice_rewards(mdp, state_rewards, np.zeros(mdp.n_choices))
+    return _induction(mdp, state_rewards.astype(np.float64), np.zeros(mdp.n_choices), steps,
+                      maximize)  # fmt: skip
+
+
+def _induction(
+    mdp: MDP, x: np.ndarray, rewards: np.ndarray, steps: int, maximize: bool
+) -> BoundedRewardResult:
+    reduce = np.maximum if maximize else np.minimum
+    starts = mdp.choice_start[:-1]
+    first = np.full(mdp.n_states, -1, dtype=np.int64)
+    for step in range(steps):
+        q = rewards + mdp.matrix @ x
+        best = reduce.reduceat(q, starts)
+        if step == steps - 1:
+            index = np.where(q == best[mdp.choice_state], np.arange(mdp.n_choices), mdp.n_choices)
+            first = np.minimum.reduceat(index, starts).astype(np.int64)
+        x = best
+    return BoundedRewardResult(x, first, steps)

@@ -1,0 +1,166 @@
+"""Expected rewards R{r}max/min=? [ F b ], [ C<=k ], [ I=k ] against QVBS and Storm."""
+
+from __future__ import annotations
+
+import json
+import random
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from generators import random_prism_model
+from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
+
+from ridegen.check.checker import Options, check_property
+from ridegen.cli import cli
+from ridegen.errors import SourceText
+from ridegen.files import read_source
+from ridegen.pctl import parse_property_text
+from ridegen.prism import load_model
+
+
+def run(*args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(cli, list(args))
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.mark.parametrize(
+    ("folder", "model", "props", "constants"),
+    [
+        ("consensus", "consensus.2.prism", "consensus.props", {"K": "2"}),
+        ("consensus", "consensus.2.prism", "consensus.props", {"K": "4"}),
+        ("csma", "csma.2-2.prism", "csma.props", {}),
+        ("firewire_abst", "firewire_abst.prism", "firewire_abst.props", {"delay": "3"}),
+        ("wlan", "wlan.0.prism", "wlan.props", {"COL": "0"}),
+    ],
+)
+def test_qvbs_reward_references(folder: str, model: str, props: str, constants: dict) -> None:
+    reference = qvbs_reference(folder, constants)
+    options = [f"--const={k}={v}" for k, v in constants.items()]
+    code, out, err = run("check", str(QVBS / folder / model), str(QVBS / folder / props),
+                         *options, "--json", "-", "--policy", "none")  # fmt: skip
+    assert code == 0, err
+    checked = 0
+    for prop in json.loads(out)["properties"]:
+        if prop["kind"] != "reward":
+            continue
+        expected = float(reference[prop["name"]])
+        assert prop["result"] == pytest.approx(expected, rel=1e-9), prop["name"]
+        checked += 1
+    assert checked >= 1
+
+
+def reward_model(rng: random.Random) -> str:
+    """A generated model with a reward structure of state and action rewards (zeros too).
+
+    A do-nothing command keeps it free of deadlocks: at a deadlock, Storm drops the state's
+    rewards where PRISM (and ridegen) keep them, which would make C<=k and I=k differ.
+    """
+    text = random_prism_model(rng, labels=1).replace(
+        "endmodule", "  [] true -> true;\nendmodule", 1
+    )
+    items = [
+        f"  true : {rng.choice([0, 1, 2])};",
+        f"  v0>1 : {rng.choice([0, 3])};",
+        f"  [] g=0 : {rng.choice([0, 5])};",
+    ]
+    if "[a]" in text:
+        items.append(f"  [a] true : {rng.choice([0, 1])};")
+    state_reward = f"  true : {rng.choice([0, 1, 2])};\n"  # I=k needs some state reward
+    chosen = state_reward + "\n".join(rng.sample(items, rng.randint(0, len(items))))
+    return f'{text}rewards "r"\n{chosen}\nendrewards\n'
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
+    rng = random.Random(7000 + seed)
+    path = tmp_path / f"rewards{seed}.nm"
+    path.write_text(reward_model(rng))
+    model = load_model(read_source(path))
+    mdp = model.mdp
+    names = [v.name for v in mdp.variables]
+    target = rng.choice(['"goal"', '"l0"', '"goal" | "l0"'])
+    properties = [
+        f'R{{"r"}}max=? [ F {target} ]',
+        f'R{{"r"}}min=? [ F {target} ]',
+        'R{"r"}max=? [ C<=4 ]',
+        'R{"r"}min=? [ C<=3 ]',
+        'R{"r"}max=? [ I=2 ]',
+    ]
+    for text in properties:
+        prop = parse_property_text(text, model)[0]
+        result = check_property(prop, Options())
+        assert result.error is None, result.error
+        theirs = storm_values_by_valuation(path, text, exact=True)
+        like = next(iter(theirs))
+        for state in range(mdp.n_states):
+            expected = theirs[valuation_key(names, mdp.state_values[state].tolist(), like)]
+            ours = result.values[state]
+            if not isinstance(expected, Fraction):  # Storm's infinity
+                assert np.isinf(ours), (text, state)
+            else:
+                assert ours == pytest.approx(float(expected), rel=1e-9, abs=1e-12), (text, state)
+
+
+ZERO_LOOP = """mdp
+module m
+  x : [0..3] init 0;
+  [stay] x=0 -> (x'=0);
+  [try] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
+  [back] x=1 -> (x'=0);
+  [pay] x=1 -> (x'=3);
+  [] x=2 -> (x'=3);
+  [] x=3 -> (x'=3);
+endmodule
+rewards "cost"
+  [pay] true : 4;
+  [try] true : 1;
+endrewards
+label "done" = x=3;
+"""
+
+
+def test_zero_reward_loops_do_not_trap_rmin() -> None:
+    """Staying at x=0 costs nothing but never reaches "done": its reward is infinite, so the
+    minimum must go through try (1) and pay (4) or x=2 (0): 1 + 0.5 * 4 / ... solved exactly."""
+    model = load_model(SourceText(ZERO_LOOP, "loop.nm"))
+    prop = parse_property_text('R{"cost"}min=? [ F "done" ]', model)[0]
+    result = check_property(prop, Options())
+    assert result.reward is not None
+    # From x=0: try (1), then x=1 pays 4 or goes back (cost 0, retry): x0 = 1 + (x1 + x2)/2,
+    # x1 = min(4, x0), x2 = 0 -> x0 = 1 + x0/2 (back) gives 2, less than 1 + 4/2 = 3.
+    assert result.values[0] == pytest.approx(2.0, abs=1e-12)
+    assert result.values[1] == pytest.approx(2.0, abs=1e-12)
+    assert model.mdp.action_of(int(result.reward.policy[0])) == "try"
+    prop = parse_property_text('R{"cost"}max=? [ F "done" ]', model)[0]
+    result = check_property(prop, Options())
+    assert np.isinf(result.values[0]) and result.values[2] == 0.0
+
+
+def test_reward_output_and_bounds() -> None:
+    consensus = [str(QVBS / "consensus" / "consensus.2.prism"), "--const", "K=2"]
+    code, out, err = run("check", *consensus, "--prop", 'R{"steps"}max=? [ F "finished" ]')
+    assert code == 0, err
+    assert "Precomputation: target = 8, inf = 0, maybe = 264" in out  # PRISM's log says so
+    assert "Result: 75.0" in out
+    code, out, _ = run("check", *consensus, "--prop", 'R{"steps"}<=80 [ F "finished" ]')
+    assert code == 0 and "Result: true" in out
+    code, out, _ = run("check", *consensus, "--prop", 'R{"steps"}>=50 [ F "finished" ]')
+    assert code == 0 and "Result: false" in out  # decided by the minimum, 48
+
+
+def test_infinite_rewards_in_json(tmp_path: Path) -> None:
+    model = tmp_path / "loop.nm"
+    model.write_text(ZERO_LOOP)
+    code, out, _ = run("check", str(model), "--prop", 'R{"cost"}max=? [ F "done" ]', "--json", "-")
+    assert code == 0
+    prop = json.loads(out)["properties"][0]
+    assert prop["result"] == "Infinity" and prop["values"][2] == 0.0
+
+
+def test_unsupported_reward_forms() -> None:
+    model = str(QVBS / "consensus" / "consensus.2.prism")
+    code, _, err = run("check", model, "--const", "K=2", "--prop", 'R{"steps"}max=? [ C ]')
+    assert code == 2 and "total rewards" in err
