@@ -252,8 +252,9 @@ def _policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
     omitted = max(0, len(shown) - POLICY_ROWS_MAX)
     shown = shown[:POLICY_ROWS_MAX]
     direction = "maximising" if result.prop.direction == "max" else "minimising"
+    quantity = "probability" if result.reward is None else "expected reward"
     yield ""
-    yield f"Policy ({direction}; {scope}, in the model's order; value = probability under it):"
+    yield f"Policy ({direction}; {scope}, in the model's order; value = {quantity} under it):"
     width = max([len("state"), *(len(r.name) for r in shown)])
     action_width = max([len("action"), *(len(r.action or "-") for r in shown)])
     yield f"  {'state':<{width}}  {'action':<{action_width}}  value"
@@ -355,7 +356,9 @@ def _json_property(result: PropertyResult) -> dict:
     assert result.values is not None
     entry["values"] = [json_number(v) for v in result.values]
     if result.exact_values is not None:
-        entry["values_exact"] = [str(v) for v in result.exact_values]
+        entry["values_exact"] = [
+            str(v) if isinstance(v, Fraction) else json_number(v) for v in result.exact_values
+        ]
     if result.satisfied is not None:
         entry["satisfied"] = [bool(v) for v in result.satisfied]
     if result.notes:

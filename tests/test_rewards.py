@@ -64,7 +64,7 @@ def reward_model(rng: random.Random) -> str:
     items = [
         f"  true : {rng.choice([0, 1, 2])};",
         f"  v0>1 : {rng.choice([0, 3])};",
-        f"  [] g=0 : {rng.choice([0, 5])};",
+        f"  [] g=0 : {rng.choice([0, 5, 0.25])};",
     ]
     if "[a]" in text:
         items.append(f"  [a] true : {rng.choice([0, 1])};")
@@ -95,6 +95,8 @@ def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
         assert result.error is None, result.error
         theirs = storm_values_by_valuation(path, text, exact=True)
         like = next(iter(theirs))
+        if " F " in text and mdp.exact is not None:
+            assert result.exact_values is not None, result.reward.stats  # type: ignore[union-attr]
         for state in range(mdp.n_states):
             expected = theirs[valuation_key(names, mdp.state_values[state].tolist(), like)]
             ours = result.values[state]
@@ -102,6 +104,8 @@ def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
                 assert np.isinf(ours), (text, state)
             else:
                 assert ours == pytest.approx(float(expected), rel=1e-9, abs=1e-12), (text, state)
+                if result.exact_values is not None:
+                    assert result.exact_values[state] == expected, (text, state)
 
 
 ZERO_LOOP = """mdp
@@ -144,7 +148,7 @@ def test_reward_output_and_bounds() -> None:
     code, out, err = run("check", *consensus, "--prop", 'R{"steps"}max=? [ F "finished" ]')
     assert code == 0, err
     assert "Precomputation: target = 8, inf = 0, maybe = 264" in out  # PRISM's log says so
-    assert "Result: 75.0" in out
+    assert "Result: 75.0 (exact: 75)" in out  # the QVBS reference value, certified exactly
     code, out, _ = run("check", *consensus, "--prop", 'R{"steps"}<=80 [ F "finished" ]')
     assert code == 0 and "Result: true" in out
     code, out, _ = run("check", *consensus, "--prop", 'R{"steps"}>=50 [ F "finished" ]')
@@ -164,3 +168,25 @@ def test_unsupported_reward_forms() -> None:
     model = str(QVBS / "consensus" / "consensus.2.prism")
     code, _, err = run("check", model, "--const", "K=2", "--prop", 'R{"steps"}max=? [ C ]')
     assert code == 2 and "total rewards" in err
+
+
+def test_exact_rewards_where_rewards_are_decimals() -> None:
+    model = load_model(SourceText(ZERO_LOOP.replace("[pay] true : 4", "[pay] true : 0.75"),
+                                  "loop.nm"))  # fmt: skip
+    prop = parse_property_text('R{"cost"}min=? [ F "done" ]', model)[0]
+    result = check_property(prop, Options())
+    assert result.reward is not None and result.reward.precision.kind == "exact"
+    assert result.initial_exact == Fraction(11, 8)  # try, then pay: 1 + 0.5 * 0.75
+    assert model.mdp.action_of(int(result.reward.policy[1])) == "pay"
+
+
+def test_computed_rewards_stay_floating_point() -> None:
+    model = load_model(SourceText(ZERO_LOOP.replace("[pay] true : 4", "[pay] true : 1/3"),
+                                  "loop.nm"))  # fmt: skip
+    prop = parse_property_text('R{"cost"}min=? [ F "done" ]', model)[0]
+    result = check_property(prop, Options())
+    assert result.reward is not None and result.exact_values is None
+    assert result.reward.stats["exact_skipped"] == "a reward is not a short decimal"
+    assert result.values[0] == pytest.approx(1 + 1 / 6, abs=1e-12)
+    insisted = check_property(prop, Options(exact=True))
+    assert insisted.error is not None and "decimals of at most six places" in str(insisted.error)

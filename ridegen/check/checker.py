@@ -51,7 +51,7 @@ class PropertyResult:
 
     prop: Property
     values: np.ndarray | None = None
-    exact_values: list[Fraction] | None = None
+    exact_values: list[Fraction] | list[Fraction | float] | None = None  # float: infinite
     reach: ReachabilityResult | None = None
     bounded: BoundedResult | BoundedRewardResult | None = None
     reward: RewardResult | None = None
@@ -70,7 +70,8 @@ class PropertyResult:
     def initial_exact(self) -> Fraction | None:
         if self.exact_values is None or self.prop.model is None:
             return None
-        return self.exact_values[self.prop.model.mdp.initial_state]
+        value = self.exact_values[self.prop.model.mdp.initial_state]
+        return value if isinstance(value, Fraction) else None
 
     @property
     def result(self) -> float | Fraction | bool | None:
@@ -117,7 +118,7 @@ def check_properties(properties: list[Property], options: Options) -> list[Prope
 
 def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:
     if prop.kind == "reward":
-        _solve_reward(mdp, prop, outcome)
+        _solve_reward(mdp, prop, options, outcome)
         _decide_bound(prop, outcome)
         return
     path = prop.path
@@ -149,7 +150,7 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
     _decide_bound(prop, outcome)
 
 
-def _solve_reward(mdp: MDP, prop: Property, outcome: PropertyResult) -> None:
+def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:
     assert prop.model is not None and prop.reward is not None
     state_rewards, action_rewards = prop.model.rewards[prop.reward]
     maximize = prop.direction == "max"
@@ -157,9 +158,10 @@ def _solve_reward(mdp: MDP, prop: Property, outcome: PropertyResult) -> None:
     if isinstance(path, Until):
         assert prop.right_states is not None
         outcome.reward = reachability_reward(
-            mdp, state_rewards, action_rewards, prop.right_states, maximize
+            mdp, state_rewards, action_rewards, prop.right_states, maximize, options.exact
         )
         outcome.values = outcome.reward.values
+        outcome.exact_values = outcome.reward.exact_values
     elif isinstance(path, Cumulative):
         outcome.bounded = cumulative_reward(
             mdp, state_rewards, action_rewards, path.step_bound, maximize

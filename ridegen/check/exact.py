@@ -7,10 +7,12 @@ A proper policy whose values pass this check is optimal (its values are a fixpoi
 Bellman operator, hence at least the least fixpoint, and as a policy's values at most the
 optimum -- for Pmin the fixpoint is unique). If the check fails, exact policy iteration improves
 the policy until it passes, so the result never depends on the floats being right.
+The same improvement, with choice rewards as the constants, makes expected rewards exact.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -96,7 +98,7 @@ def exact_rows(mdp: MDP, yes: np.ndarray, system: MaybeSystem) -> list[Row]:
 
 
 def solve_chain_exact(
-    rows: list[Row], chosen: list[int], k: int, budget: Budget | None = None
+    rows: Sequence[Row | None], chosen: list[int], k: int, budget: Budget | None = None
 ) -> list[Fraction]:
     """Solve ``x = P x + b`` over the k maybe states exactly, P and b from the chosen rows.
 
@@ -110,7 +112,10 @@ def solve_chain_exact(
     equations: list[dict[int, Fraction]] = []
     rhs: list[Fraction] = []
     for i in range(k):
-        coefficients, to_yes = rows[chosen[i]]
+        row = rows[chosen[i]]
+        if row is None:
+            raise ValueError("the policy takes an excluded choice")
+        coefficients, to_yes = row
         equation = {j: -p for j, p in coefficients.items()}
         equation[i] = equation.get(i, Fraction(0)) + 1
         equations.append(equation)
@@ -181,9 +186,20 @@ def solve_exact(
     With a ``budget`` (bits, see :data:`AUTO_EXACT_BUDGET`) it raises :class:`ExactTooCostly`
     instead of running long.
     """
+    return improve_exact(exact_rows(mdp, yes, system), system, rows, maximize, budget)
+
+
+def improve_exact(
+    exact: Sequence[Row | None],
+    system: MaybeSystem,
+    rows: np.ndarray,
+    maximize: bool,
+    budget: int | None = None,
+) -> ExactSolution:
+    """Policy iteration in Fractions from the proper policy ``rows``, switching a state only
+    to a strictly better choice; rows given as None are never chosen."""
     spent = Budget(budget)
     k = system.n_states
-    exact = exact_rows(mdp, yes, system)
     chosen = [int(r) for r in rows]
     row_start = system.row_start.tolist()
     improvements = 0
@@ -193,8 +209,11 @@ def solve_exact(
         for i in range(k):
             best_row, best = chosen[i], x[i]
             for r in range(row_start[i], row_start[i + 1]):
-                coefficients, to_yes = exact[r]
-                value = to_yes + sum((p * x[j] for j, p in coefficients.items()), Fraction(0))
+                row = exact[r]
+                if row is None:
+                    continue
+                coefficients, constant = row
+                value = constant + sum((p * x[j] for j, p in coefficients.items()), Fraction(0))
                 spent.charge(value)
                 if (value > best) if maximize else (value < best):
                     best_row, best = r, value

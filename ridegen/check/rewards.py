@@ -18,19 +18,24 @@ iteration with sparse linear solves:
   trap the result.
 
 The values reported are those of the returned policy, from its own linear solve, with the
-solve's error bound and the largest Bellman residual (as for probabilities).
+solve's error bound and the largest Bellman residual (as for probabilities). Where the
+probabilities are exact and every reward is a short decimal (integers, 0.5, 2.25: what reward
+expressions usually give), small models get exact values, certified optimal by exact policy
+iteration as in :mod:`ridegen.check.exact`.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from fractions import Fraction
 
 import numpy as np
 
+from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob1a, prob1e
 from ridegen.check.iterate import Precision
-from ridegen.check.policy import ChainSolver, attractor, maybe_system
+from ridegen.check.policy import ChainSolver, MaybeSystem, attractor, maybe_system
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -39,12 +44,17 @@ RELATIVE_TOLERANCE = 1e-12
 
 MAX_ROUNDS = 10_000
 
+DECIMAL_DENOMINATOR = 10**6
+"""A reward is taken as the decimal it prints as when that has at most six decimals; a
+computed 1/3 (0.3333333333333333) is not, and keeps the result in floating point."""
+
 
 @dataclass
 class RewardResult:
     """R{r}{max,min}=? [ F b ] in every state, and the policy attaining it."""
 
     values: np.ndarray  # inf where the reward is infinite
+    exact_values: list[Fraction | float] | None  # Fractions, inf where infinite
     policy: np.ndarray  # a global choice index per state; -1 at targets and infinite states
     target: np.ndarray
     infinite: np.ndarray
@@ -81,8 +91,18 @@ def reachability_reward(
     action_rewards: np.ndarray,
     target: np.ndarray,
     maximize: bool,
+    exact: bool | None = None,
 ) -> RewardResult:
-    """The extremal expected reward accumulated until reaching ``target``."""
+    """The extremal expected reward accumulated until reaching ``target``.
+
+    ``exact`` as for :func:`ridegen.check.reach.until`: None tries exact values on small models
+    with exact probabilities and decimal rewards, True insists, False keeps to floats.
+    """
+    if exact and mdp.exact is None:
+        raise RidegenError(
+            "exact values need exact transition probabilities, and this model has none",
+            hint="drop --exact to compute in floating point",
+        )
     clock = time.perf_counter()
     rewards = choice_rewards(mdp, state_rewards, action_rewards)
     everywhere = np.ones(mdp.n_states, dtype=bool)
@@ -99,8 +119,9 @@ def reachability_reward(
     }
     if not maybe.any():
         precision = Precision("exact", 0.0, "graph analysis alone: no state left to solve")
-        return RewardResult(values, policy, target, infinite, maybe, maximize, "graph",
-                            precision, stats)  # fmt: skip
+        exact_values = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
+        return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize,
+                            "graph", precision, stats)  # fmt: skip
     system = maybe_system(mdp, target, maybe)
     starts = mdp.transition_start[:-1]
     risky = np.logical_or.reduceat(infinite[mdp.transition_target], starts)[system.choices]
@@ -137,11 +158,76 @@ def reachability_reward(
     if not converged:
         statement += f"; stopped after {MAX_ROUNDS} rounds still improving"
     values[system.states] = x
-    policy[system.states] = system.choices[rows]
     stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
                  solve_seconds=time.perf_counter() - clock)  # fmt: skip
     precision = Precision("verified" if converged else "none", error_bound, statement)
-    return RewardResult(values, policy, target, infinite, maybe, maximize, "pi", precision, stats)
+    exact_values: list[Fraction | float] | None = None
+    if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
+        clock = time.perf_counter()
+        certified = _exact(mdp, target, system, risky, rewards, rows, maximize, exact, stats)
+        stats["exact_seconds"] = time.perf_counter() - clock
+        if certified is not None:
+            rows = certified.rows
+            exact_values = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
+            for i, s in enumerate(system.states.tolist()):
+                exact_values[s] = certified.values[i]
+            values = np.array([float(v) for v in exact_values])
+            rounds = certified.improvements
+            precision = Precision(
+                "exact",
+                0.0,
+                "exact: rational arithmetic, optimality verified exactly"
+                + (f" (after {rounds} exact improvement rounds)" if rounds else ""),
+            )
+    policy[system.states] = system.choices[rows]
+    return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
+                        precision, stats)  # fmt: skip
+
+
+def decimal_rewards(rewards: np.ndarray) -> list[Fraction] | None:
+    """The rewards as the short decimals they print as, or None if one is not."""
+    as_fraction: dict[float, Fraction] = {}
+    for value in np.unique(rewards).tolist():
+        fraction = Fraction(repr(value))
+        if DECIMAL_DENOMINATOR % fraction.denominator:
+            return None
+        as_fraction[value] = fraction
+    return [as_fraction[value] for value in rewards.tolist()]
+
+
+def _exact(
+    mdp: MDP,
+    target: np.ndarray,
+    system: MaybeSystem,
+    risky: np.ndarray,
+    rewards: np.ndarray,
+    rows: np.ndarray,
+    maximize: bool,
+    exact: bool | None,
+    stats: dict,
+) -> exact_solver.ExactSolution | None:
+    costs = decimal_rewards(rewards[system.choices][~risky])
+    if costs is None:
+        if exact:
+            raise RidegenError(
+                "exact values need rewards that are decimals of at most six places",
+                hint="drop --exact to compute in floating point",
+            )
+        stats["exact_skipped"] = "a reward is not a short decimal"
+        return None
+    cost = iter(costs)
+    exact_rows: list[exact_solver.Row | None] = [
+        None if excluded else (coefficients, next(cost))
+        for (coefficients, _), excluded in zip(
+            exact_solver.exact_rows(mdp, target, system), risky.tolist(), strict=True
+        )
+    ]
+    budget = None if exact else exact_solver.AUTO_EXACT_BUDGET
+    try:
+        return exact_solver.improve_exact(exact_rows, system, rows, maximize, budget)
+    except exact_solver.ExactTooCostly as e:
+        stats["exact_skipped"] = str(e)
+        return None
 
 
 def cumulative_reward(
