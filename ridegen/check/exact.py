@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ridegen.check.iterate import Precision
 from ridegen.check.policy import MaybeSystem
 from ridegen.mdp import MDP
 
@@ -64,6 +65,24 @@ class ExactSolution:
     values: list[Fraction]
     rows: np.ndarray
     improvements: int
+
+
+def precision(solution: ExactSolution) -> Precision:
+    rounds = solution.improvements
+    return Precision(
+        "exact",
+        0.0,
+        "exact: rational arithmetic, optimality verified exactly"
+        + (f" (after {rounds} exact improvement rounds)" if rounds else ""),
+    )
+
+
+def all_values(solution: ExactSolution, system: MaybeSystem, outside: list) -> list:
+    """Every state's exact value: ``outside`` (one per state) with Q? filled in."""
+    values = list(outside)
+    for i, s in enumerate(system.states.tolist()):
+        values[s] = solution.values[i]
+    return values
 
 
 def worth_trying(mdp: MDP, system: MaybeSystem) -> bool:

@@ -407,6 +407,20 @@ def _improved(
     return switched
 
 
+def policy_iteration_statement(
+    solver: str, error_bound: float, residual: float, converged: bool, rounds: int
+) -> str:
+    """What policy iteration claims about its values, in the words the report prints."""
+    statement = (
+        f"policy iteration: values of the returned policy by its own linear solve "
+        f"({solver}, error <= {error_bound:.1e}); no choice improves any state by "
+        f"more than {residual:.1e}"
+    )
+    if not converged:
+        statement += f"; stopped after {rounds} rounds still improving"
+    return statement
+
+
 def policy_iteration(
     system: MaybeSystem,
     maximize: bool,
@@ -452,13 +466,9 @@ def policy_iteration(
     error_bound = solver.error_bound(solve_residual)
     residual = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
     converged = not improve.any()
-    statement = (
-        f"policy iteration: values of the returned policy by its own linear solve "
-        f"({solver.name}, error <= {error_bound:.1e}); no choice improves any state by "
-        f"more than {residual:.1e}"
+    statement = policy_iteration_statement(
+        solver.name, error_bound, residual, converged, iterations
     )
-    if not converged:
-        statement += f"; stopped after {max_iterations} rounds still improving"
     stats = {
         "iterations": iterations,
         "bellman_residual": residual,

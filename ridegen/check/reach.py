@@ -168,17 +168,10 @@ def until(
     if certified is not None:
         stats["exact_improvements"] = certified.improvements
         rows = certified.rows
-        exact_values = [Fraction(int(v)) for v in yes]
-        for i, s in enumerate(system.states.tolist()):
-            exact_values[s] = certified.values[i]
+        outside = [Fraction(int(v)) for v in yes.tolist()]
+        exact_values = exact_solver.all_values(certified, system, outside)
         values = np.array([float(v) for v in exact_values])
-        rounds = certified.improvements
-        precision = Precision(
-            "exact",
-            0.0,
-            "exact: rational arithmetic, optimality verified exactly"
-            + (f" (after {rounds} exact improvement rounds)" if rounds else ""),
-        )
+        precision = exact_solver.precision(certified)
     if system.n_states:
         policy[system.states] = system.choices[rows]
     return ReachabilityResult(

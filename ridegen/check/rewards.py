@@ -34,7 +34,7 @@ import numpy as np
 
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob1a, prob1e
-from ridegen.check.iterate import Precision
+from ridegen.check.iterate import Precision, policy_iteration_statement
 from ridegen.check.policy import ChainSolver, MaybeSystem, attractor, maybe_system
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -150,13 +150,7 @@ def reachability_reward(
     error_bound = solver.error_bound(residual)
     bellman = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
     converged = not improve.any()
-    statement = (
-        f"policy iteration: values of the returned policy by its own linear solve "
-        f"({solver.name}, error <= {error_bound:.1e}); no choice improves any state by more "
-        f"than {bellman:.1e}"
-    )
-    if not converged:
-        statement += f"; stopped after {MAX_ROUNDS} rounds still improving"
+    statement = policy_iteration_statement(solver.name, error_bound, bellman, converged, rounds)
     values[system.states] = x
     stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
                  solve_seconds=time.perf_counter() - clock)  # fmt: skip
@@ -168,17 +162,10 @@ def reachability_reward(
         stats["exact_seconds"] = time.perf_counter() - clock
         if certified is not None:
             rows = certified.rows
-            exact_values = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
-            for i, s in enumerate(system.states.tolist()):
-                exact_values[s] = certified.values[i]
+            outside = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
+            exact_values = exact_solver.all_values(certified, system, outside)
             values = np.array([float(v) for v in exact_values])
-            rounds = certified.improvements
-            precision = Precision(
-                "exact",
-                0.0,
-                "exact: rational arithmetic, optimality verified exactly"
-                + (f" (after {rounds} exact improvement rounds)" if rounds else ""),
-            )
+            precision = exact_solver.precision(certified)
     policy[system.states] = system.choices[rows]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats)  # fmt: skip
