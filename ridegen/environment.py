@@ -32,6 +32,7 @@ import yaml
 
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
+from ridegen.trials import Counts, ScannedTrials, scan_trials
 
 IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -242,8 +243,24 @@ def _collector_paused() -> Iterator[None]:
 
 
 def _parse(source: SourceText) -> Environment:
+    scanned = scan_trials(source.text)
+    if scanned is not None:
+        try:
+            return _parse_with(source, scanned)
+        except RidegenError:
+            pass  # the YAML path is the definition: it finds the error and its position
+    return _parse_with(source, None)
+
+
+def _parse_with(source: SourceText, scanned: ScannedTrials | None) -> Environment:
+    """Read the file; with ``scanned``, only the text before its trials goes through YAML."""
     reader = _Reader(source)
-    root = reader.compose()
+    if scanned is None:
+        root = reader.compose()
+    else:
+        root = _Reader(SourceText(source.text[: scanned.start], source.name)).compose()
+        if "trials" in reader.mapping(root, "the environment file"):
+            raise RidegenError("trials given twice")
     keys = reader.mapping(root, "the environment file")
     if "regions" in keys and "states" in keys:
         raise reader.error(
@@ -252,7 +269,7 @@ def _parse(source: SourceText) -> Environment:
             keys["states"][0],
         )
     if "regions" in keys:
-        road_map = reader.road_map(root)
+        road_map = reader.road_map(root, scanned.trials if scanned is not None else None)
         validate_road_map(road_map)
         return road_map
     if "states" in keys:
@@ -267,25 +284,27 @@ def _parse(source: SourceText) -> Environment:
 class _Node:
     """A YAML node: a scalar (its text), a map (key/value node pairs) or a seq (nodes).
 
-    It keeps libyaml's 0-based start mark and shows 1-based ``line``/``column``, so a node is
-    itself a position for :meth:`SourceText.error`.
+    It keeps libyaml's 0-based start position and shows 1-based ``line``/``column``, so a node
+    is itself a position for :meth:`SourceText.error`. Plain ints rather than libyaml's mark
+    objects, and equal scalar texts shared: a 10^6-state environment has 10^7 nodes.
     """
 
-    __slots__ = ("kind", "mark", "plain", "value")
+    __slots__ = ("column0", "kind", "line0", "plain", "value")
 
     def __init__(self, kind: str, value: Any, mark: Any, plain: bool) -> None:
         self.kind = kind
         self.value = value
-        self.mark = mark
+        self.line0 = mark.line
+        self.column0 = mark.column
         self.plain = plain
 
     @property
     def line(self) -> int:
-        return int(self.mark.line) + 1
+        return int(self.line0) + 1
 
     @property
     def column(self) -> int:
-        return int(self.mark.column) + 1
+        return int(self.column0) + 1
 
 
 _Entries: TypeAlias = dict[str, tuple[_Node, _Node]]
@@ -303,6 +322,7 @@ def _compose(source: SourceText) -> _Node | None:
     ends = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
     stack: list[_Node] = []
     anchors: dict[str, _Node] = {}
+    texts: dict[str, str] = {}
     root: _Node | None = None
     documents = 0
     get_event = loader.get_event
@@ -310,7 +330,9 @@ def _compose(source: SourceText) -> _Node | None:
         while (event := get_event()) is not None:
             cls = event.__class__
             if cls is scalar:
-                node = _Node("scalar", event.value, event.start_mark, not event.style)
+                text = event.value
+                text = texts.setdefault(text, text)
+                node = _Node("scalar", text, event.start_mark, not event.style)
                 if event.anchor is not None:
                     anchors[event.anchor] = node
             elif cls in starts:
@@ -522,10 +544,11 @@ class _Reader:
 
     # road map --------------------------------------------------------------------------
 
-    def road_map(self, root: _Node) -> RoadMap:
+    def road_map(self, root: _Node, scanned: Counts | None = None) -> RoadMap:
+        """The road map; its trials from the node tree, or already ``scanned`` from the text."""
         top = self.mapping(root, "a road map", ("regions", "controllers", "start", "trials"))
         for required in ("start", "trials"):
-            if required not in top:
+            if required not in top and not (required == "trials" and scanned is not None):
                 raise self.error(
                     f"the road map has no '{required}' section",
                     root,
@@ -534,7 +557,12 @@ class _Reader:
         regions = self.regions(top["regions"][1])
         controllers = self.kind_controllers(top["controllers"][1]) if "controllers" in top else {}
         start = self.start(top["start"][1])
-        trials = self.trials(top["trials"][1], regions)
+        if scanned is None:
+            trials = self.trials(top["trials"][1], regions)
+        elif any(p not in regions or c not in regions for p, c in scanned):
+            raise RidegenError("a state names an unknown region")  # the YAML path says where
+        else:
+            trials = scanned
         return RoadMap(
             regions=regions,
             start=start,

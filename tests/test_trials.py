@@ -1,0 +1,100 @@
+"""The trials fast path (ridegen/trials.py) reads exactly what the YAML path reads, or declines."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from conftest import MODELS
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ridegen.environment import _parse_with, format_road_map, parse_environment
+from ridegen.errors import RidegenError, SourceText
+from ridegen.synthetic import grid_road_map, synthetic_road_map
+from ridegen.trials import scan_trials
+
+RIDE = (MODELS / "ride.yaml").read_text()
+
+
+def through_yaml(text: str) -> object:
+    """The YAML path's answer: the environment, or the error message."""
+    try:
+        return _parse_with(SourceText(text, "env.yaml"), None)
+    except RidegenError as e:
+        return e.format()
+
+
+def through_default(text: str) -> object:
+    try:
+        return parse_environment(SourceText(text, "env.yaml"))
+    except RidegenError as e:
+        return e.format()
+
+
+def test_ride_takes_the_fast_path_and_reads_the_same() -> None:
+    assert scan_trials(RIDE) is not None
+    fast = parse_environment(SourceText(RIDE, "ride.yaml"))
+    assert fast == _parse_with(SourceText(RIDE, "ride.yaml"), None)
+    assert len(fast.trials) == 34
+
+
+@pytest.mark.parametrize(("rows", "cols"), [(1, 1), (2, 3), (5, 6)])
+def test_generated_grids_take_the_fast_path(rows: int, cols: int) -> None:
+    text = format_road_map(synthetic_road_map(grid_road_map(rows, cols)), "grid")
+    scanned = scan_trials(text)
+    assert scanned is not None and len(scanned.trials) == 8 * rows * cols
+    assert through_default(text) == through_yaml(text)
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("    GoRight: {R3: 425", "    GoRight: {R3: 425, R3: 1"),  # duplicate outcome
+        ("  R1-I4:\n", "  R1-I2:\n"),  # duplicate state
+        ("  R1-I4:\n", "  R1-I9:\n"),  # unknown region
+        ("  R1-I4:\n", "  R1-R2:\n"),  # not adjacent
+        ("{R3: 425, R6: 39, R4: 36}", "{R3: -425, R6: 39, R4: 36}"),  # negative count
+        ("{R3: 425, R6: 39, R4: 36}", "{R3: 4.5, R6: 39, R4: 36}"),  # not an integer
+        ("{R3: 425, R6: 39, R4: 36}", "{R3: '425', R6: 39, R4: 36}"),  # quoted
+        ("{R3: 425, R6: 39, R4: 36}", "{}"),  # no trials
+        ("    GoRight: {R3: 425", "    GoRight: {R3: 425}#x\n    GoUp: {R3: 425"),
+        ("trials:\n", "trials:\n  R1-I2: {}\n"),
+        ("trials:\n", "trials:\n\t\n"),
+    ],
+)  # fmt: skip
+def test_edits_get_the_yaml_paths_answer(old: str, new: str) -> None:
+    assert old in RIDE
+    text = RIDE.replace(old, new, 1)
+    assert through_default(text) == through_yaml(text)
+
+
+def test_trials_not_last_or_without_final_newline_decline() -> None:
+    head, trials = RIDE.split("trials:\n")
+    assert scan_trials(head.replace("start:", "trials:\n" + trials + "start:")) is None
+    assert scan_trials(RIDE.rstrip("\n")) is None
+    assert scan_trials(RIDE + "trials:\n") is None
+
+
+CHARACTERS = [" ", "  ", "#", ":", ",", "{", "}", "\t", "x", "1", "\n", "-", "'", "&a", "*a"]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.randoms(use_true_random=False), st.integers(1, 3))
+def test_mutated_trials_get_the_yaml_paths_answer(rng: random.Random, edits: int) -> None:
+    """Random edits inside the trials section: the default reading (fast path where it
+    applies) gives the YAML path's environment or its very error message."""
+    start = RIDE.index("trials:")
+    text = RIDE
+    for _ in range(edits):
+        at = rng.randrange(start, len(text))
+        kind = rng.choice(["delete", "insert", "duplicate-line"])
+        if kind == "delete":
+            text = text[:at] + text[at + rng.randint(1, 3) :]
+        elif kind == "insert":
+            text = text[:at] + rng.choice(CHARACTERS) + text[at:]
+        else:
+            line_start = text.rfind("\n", 0, at) + 1
+            line_end = text.find("\n", at) + 1 or len(text)
+            text = text[:line_end] + text[line_start:line_end] + text[line_end:]
+    assert through_default(text) == through_yaml(text)
