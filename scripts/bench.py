@@ -10,7 +10,12 @@ Every step runs in its own process, so that each peak memory is its own. Times a
 seconds on a shared machine: compare them as ratios within one run.
 
     python scripts/bench.py                      # sizes 11, 29, 99 (1,056 to 79,200 states)
-    python scripts/bench.py --sizes 11,29,99,353 --json bench.json
+    python scripts/bench.py --sizes 11,35,99,353 --json bench.json     # up to 10^6 states
+    python scripts/bench.py --sizes 5,11,35 --methods auto,lp,pi,ii,vi --no-storm
+
+With several --methods, the first gives the main row (auto: ridegen's defaults, exact values
+where cheap) and each other method, in floating point alone, a row with its largest difference
+from the first row's values beside the precision both claim.
 """
 
 from __future__ import annotations
@@ -89,7 +94,8 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
         model = load_model(source, max_states=10**8)
     built = time.perf_counter()
     prop = parse_property_text(PROPERTY, model)[0]
-    result = check_property(prop, Options(method=method))
+    # auto: ridegen's defaults (exact values where cheap); a named method: its floats alone
+    result = check_property(prop, Options(method=method, exact=None if method == "auto" else False))
     done = time.perf_counter()
     assert result.error is None, result.error
     assert result.reach is not None
@@ -199,6 +205,12 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
             values = folder / f"grid{k}.{method}.npy"
             row[f"check_{method}"] = run_worker("check", str(model_path), method, str(values))
         main = row[f"check_{args.methods.split(',')[0]}"]
+        if "error" not in main:
+            first = np.load(folder / f"grid{k}.{args.methods.split(',')[0]}.npy")
+            for method in args.methods.split(",")[1:]:
+                if "error" not in row[f"check_{method}"]:
+                    ours = np.load(folder / f"grid{k}.{method}.npy")
+                    row[f"check_{method}"]["main_difference"] = float(np.abs(ours - first).max())
         states = main.get("states", 8 * k * (k + 1))
         if have_storm and states <= args.storm_max_states:
             storm_values = folder / f"grid{k}.storm.npy"
@@ -224,6 +236,10 @@ HEADER = (
 
 def _cell(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _bound(bound: float | None) -> str:
+    return "none" if bound is None else f"±{bound:.0e}" if bound else "exact"
 
 
 def print_row(row: dict, methods: list[str], flush: bool = False) -> None:
@@ -254,10 +270,18 @@ def print_row(row: dict, methods: list[str], flush: bool = False) -> None:
             print(f"|   method {method}: failed: {other['error']} |")
             continue
         diff = other.get("storm_difference")
+        agreement = other.get("main_difference")
+        stated = other.get("precision_bound")
+        versus = (
+            f"{agreement:.1e} from the first row (stated: {_bound(stated)}; first row: "
+            f"{check['method']}, {_bound(check.get('precision_bound'))})"
+            if agreement is not None
+            else ""
+        )
         print(
             f"|   method {other['method']} | | | {_cell(other['parse'])} | {_cell(other['build'])} "
-            f"| {_cell(other['solve'])} | {_cell(other['total'])} | {other['peak_mb']:.0f} | | | "
-            f"| | {'-' if diff is None else f'{diff:.1e}'} |",
+            f"| {_cell(other['solve'])} | {_cell(other['total'])} | {other['peak_mb']:.0f} "
+            f"| {versus} | | | | {'-' if diff is None else f'{diff:.1e}'} |",
             flush=flush,
         )
 

@@ -190,3 +190,12 @@ def test_computed_rewards_stay_floating_point() -> None:
     assert result.values[0] == pytest.approx(1 + 1 / 6, abs=1e-12)
     insisted = check_property(prop, Options(exact=True))
     assert insisted.error is not None and "decimals of at most six places" in str(insisted.error)
+
+
+def test_negative_rewards_are_refused_at_the_property(tmp_path: Path) -> None:
+    model = tmp_path / "negative.nm"
+    model.write_text('mdp\nmodule m x : bool; [a] true -> (x\'=!x); endmodule\n'
+                     'rewards "r"\n  x : -1;\nendrewards\n')  # fmt: skip
+    code, _, err = run("check", str(model), "--prop", 'R{"r"}max=? [ F x ]')
+    assert code == 2 and "Traceback" not in err
+    assert err.startswith("--prop:1:1: error: negative rewards are not supported"), err
