@@ -198,4 +198,11 @@ def test_negative_rewards_are_refused_at_the_property(tmp_path: Path) -> None:
                      'rewards "r"\n  x : -1;\nendrewards\n')  # fmt: skip
     code, _, err = run("check", str(model), "--prop", 'R{"r"}max=? [ F x ]')
     assert code == 2 and "Traceback" not in err
-    assert err.startswith("--prop:1:1: error: negative rewards are not supported"), err
+    expected = ('--prop:1:1: error: negative rewards are not supported: reward structure "r" '
+                "gives the state reward -1 in state (x=true)")  # fmt: skip
+    assert err.startswith(expected), err
+    model.write_text("mdp\nmodule m x : bool; [a] true -> (x'=!x); endmodule\n"
+                     "rewards\n  [a] true : -2;\nendrewards\n")  # fmt: skip
+    code, _, err = run("check", str(model), "--prop", "Rmax=? [ F x ]")
+    assert code == 2 and "the reward structure gives the reward -2 for action a in state " \
+        "(x=false)" in err, err  # fmt: skip
