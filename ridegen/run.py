@@ -20,13 +20,14 @@ import numpy as np
 from ridegen.check.checker import Options, PropertyResult, check_properties
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source, write_text_atomic
+from ridegen.mdp import MDP
 from ridegen.pctl import Property, parse_properties, property_constant_names
 from ridegen.prism import DEFAULT_MAX_STATES, Model, load_model
 from ridegen.prism.explicit import is_explicit, load_explicit
 
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput
-from ridegen.report import json_report, strategy_text, text_report
+from ridegen.report import json_number, json_report, strategy_text, text_report
 
 _CONSTANT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
 _RANGE = re.compile(r"^(-?\d+):(-?\d+)(?::(-?\d+))?$")
@@ -388,6 +389,20 @@ def run_prism(
     return SourceText(finished.stdout, f"PRISM log ({' '.join(command)})")
 
 
+def _best_choice(
+    mdp: MDP, choices: list[int], values: np.ndarray, rewards: np.ndarray | None, maximize: bool
+) -> int:
+    """Among choices of one state, the one that is best one step ahead of ``values``."""
+    if len(choices) == 1:
+        return choices[0]
+    with np.errstate(invalid="ignore"):
+        ahead = mdp.matrix[choices] @ values
+    if rewards is not None:
+        ahead = ahead + rewards[choices]
+    ahead = np.nan_to_num(ahead, nan=np.inf if maximize else -np.inf)
+    return choices[int(np.argmax(ahead) if maximize else np.argmin(ahead))]
+
+
 def diff_strategy(
     runs: list[Run], strategy_file: str, wanted: Sequence[str]
 ) -> tuple[int, list[str], dict]:
@@ -398,6 +413,7 @@ def diff_strategy(
     state. Different actions are fine where they attain the same value (ties).
     """
     from ridegen.check.policy import policy_values
+    from ridegen.check.rewards import choice_rewards, policy_reward_values
     from ridegen.diff import read_prism_output
 
     source = read_source(strategy_file, "PRISM strategy")
@@ -409,20 +425,26 @@ def diff_strategy(
         )
     if len(runs) != 1:
         raise RidegenError("--strategy needs one run: give each constant one value")
-    candidates = [r for r in runs[0].results if r.reach is not None]
+    candidates = [r for r in runs[0].results if r.solved is not None]
     if len(candidates) != 1:
         raise RidegenError(
             f"--strategy needs exactly one property with a policy, found {len(candidates)}",
             hint="choose the property PRISM exported the strategy for with --property",
         )
     result = candidates[0]
-    reach = result.reach
+    reach = result.solved
     assert reach is not None and result.prop.model is not None
     prop = result.prop
     mdp = prop.model.mdp
     by_tuple = {mdp.state_tuple(s): s for s in range(mdp.n_states)}
     policy = reach.policy.copy()
     differing: list[int] = []
+    ambiguous = 0
+    rewards = None
+    if result.reward is not None:
+        assert prop.reward is not None
+        state_rewards, action_rewards = prop.model.rewards[prop.reward]
+        rewards = choice_rewards(mdp, state_rewards, action_rewards)
     for state_text, action in output.strategy:
         state = by_tuple.get(state_text.replace(" ", ""))
         if state is None:
@@ -438,13 +460,28 @@ def diff_strategy(
                 f"PRISM's strategy chooses {action} in state {state_text}, which offers {offered}",
                 file=source.name,
             )
-        if policy[state] < 0 or mdp.action_of(int(policy[state])) != action:
-            differing.append(state)
-        policy[state] = matching[0]
-    assert prop.left_states is not None and prop.right_states is not None
-    theirs = policy_values(mdp, prop.left_states, prop.right_states, policy)
-    deviation = np.abs(theirs - reach.values)
-    tolerance = max(reach.precision.bound or 0.0, 1e-9)
+        if policy[state] >= 0 and mdp.action_of(int(policy[state])) == action:
+            continue  # the same action; with several such choices, ridegen's is one of them
+        differing.append(state)
+        if len(matching) > 1:
+            ambiguous += 1
+        policy[state] = _best_choice(mdp, matching, reach.values, rewards, prop.direction == "max")
+    assert prop.right_states is not None
+    infinite = np.zeros(mdp.n_states, dtype=bool)
+    if result.reward is not None:
+        # States of infinite optimum are not compared: the values of the others do not
+        # depend on the choices there (Rmax: none can be reached; Rmin: every choice misses).
+        theirs = policy_reward_values(mdp, state_rewards, action_rewards, prop.right_states, policy)
+        infinite = np.isinf(reach.values)
+        with np.errstate(invalid="ignore"):
+            deviation = np.where(infinite, 0.0, np.abs(theirs - reach.values))
+        tolerance = max(reach.precision.bound or 0.0, 1e-9 * max(1.0, float(
+            np.abs(reach.values[~infinite]).max(initial=0.0))))  # fmt: skip
+    else:
+        assert prop.left_states is not None
+        theirs = policy_values(mdp, prop.left_states, prop.right_states, policy)
+        deviation = np.abs(theirs - reach.values)
+        tolerance = max(reach.precision.bound or 0.0, 1e-9)
     worst = float(deviation.max(initial=0.0))
     agree = worst <= tolerance
     lines = [
@@ -452,6 +489,15 @@ def diff_strategy(
         f"Strategy {strategy_file} for {prop.full_text}: {len(output.strategy)} states listed, "
         f"{len(differing)} choose another action than ridegen",
     ]
+    if ambiguous:
+        lines.append(
+            f"  {ambiguous} of them name an action that several choices share (PRISM's list "
+            "cannot tell them apart): the best of those choices is taken"
+        )
+    if infinite.any():
+        lines.append(
+            f"  {int(infinite.sum())} states where the optimum is infinite are not compared"
+        )
     for state in differing[:50]:
         ours = int(reach.policy[state])
         lines.append(
@@ -476,8 +522,8 @@ def diff_strategy(
                 "state": mdp.state_name(s),
                 "prism": mdp.action_of(int(policy[s])),
                 "ridegen": mdp.action_of(int(reach.policy[s])) if reach.policy[s] >= 0 else None,
-                "value_prism_strategy": float(theirs[s]),
-                "optimum": float(reach.values[s]),
+                "value_prism_strategy": json_number(theirs[s]),
+                "optimum": json_number(reach.values[s]),
             }
             for s in differing
         ],

@@ -178,3 +178,63 @@ def test_bad_inputs() -> None:
     assert code == 2 and "strategy" in err
     code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--tol", "-1")
     assert code == 2 and "--tol" in err
+
+
+REWARD_MODEL = """mdp
+module m
+  x : [0..3] init 0;
+  [stay] x=0 -> (x'=0);
+  [try] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
+  [back] x=1 -> (x'=0);
+  [pay] x=1 -> (x'=3);
+  [a] x=2 -> (x'=0);
+  [a] x=2 -> (x'=1);
+  [b] x=2 -> (x'=3);
+  [] x=3 -> (x'=3);
+endmodule
+rewards "cost"
+  [pay] true : 4;
+  [try] true : 1;
+endrewards
+label "done" = x=3;
+"""
+
+
+def reward_files(tmp_path: Path) -> tuple[str, str, str]:
+    model = tmp_path / "loop.nm"
+    model.write_text(REWARD_MODEL)
+    props = tmp_path / "loop.props"
+    props.write_text('"cost": R{"cost"}min=? [ F "done" ]\n')
+    results = tmp_path / "loop.results.txt"
+    results.write_text('"cost": R{"cost"}min=? [ F "done" ]:\nResult\n2\n')
+    return str(model), str(props), str(results)
+
+
+def test_reward_strategy_compared_by_value(tmp_path: Path) -> None:
+    """Optimum: try at x=0, back at x=1 (free retry), b at x=2: 2 from x=0."""
+    files = reward_files(tmp_path)
+    ours = tmp_path / "ours.strat"
+    code, _, err = run("check", files[0], files[1], "--export-strategy", str(ours))
+    assert code == 0, err
+    code, out, err = run("diff", *files, "--strategy", str(ours))
+    assert code == 0, out + err
+    assert "0 choose another action than ridegen" in out and "agree in every state" in out
+    # "a" at x=2 names two choices (to x=0 or to x=1, both worth 2 one step ahead): one is
+    # taken, and with back at x=1 the chain then never reaches "done"
+    shared = tmp_path / "shared.strat"
+    shared.write_text("(0)=try\n(1)=back\n(2)=a\n")
+    code, out, _ = run("diff", *files, "--strategy", str(shared))
+    assert code == 1, out
+    assert "1 of them name an action that several choices share" in out
+    assert "(x=2): PRISM a, ridegen b; value under PRISM's inf, optimum 0.0" in out
+    # paying at x=1 costs 4 there and 3 from x=0, not the optimum 2
+    worse = tmp_path / "worse.strat"
+    worse.write_text("(0)=try\n(1)=pay\n")
+    code, out, _ = run("diff", *files, "--strategy", str(worse))
+    assert code == 1, out
+    assert "(x=1): PRISM pay, ridegen back; value under PRISM's 4.0, optimum 2.0" in out
+    # staying at x=0 forever never reaches "done": infinite, not the optimum
+    never = tmp_path / "never.strat"
+    never.write_text("(0)=stay\n")
+    code, out, _ = run("diff", *files, "--strategy", str(never))
+    assert code == 1 and "value under PRISM's inf, optimum 2.0" in out, out

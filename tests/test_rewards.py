@@ -14,6 +14,7 @@ from generators import random_prism_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
 from ridegen.check.checker import Options, check_property
+from ridegen.check.rewards import policy_reward_values
 from ridegen.cli import cli
 from ridegen.errors import SourceText
 from ridegen.files import read_source
@@ -97,6 +98,14 @@ def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
         like = next(iter(theirs))
         if " F " in text and mdp.exact is not None:
             assert result.exact_values is not None, result.reward.stats  # type: ignore[union-attr]
+        if result.reward is not None:  # the policy attains the values, on its own chain
+            state_rewards, action_rewards = model.rewards["r"]
+            attained = policy_reward_values(mdp, state_rewards, action_rewards,
+                                            result.reward.target, result.reward.policy)  # fmt: skip
+            finite = np.isfinite(result.values)
+            np.testing.assert_allclose(attained[finite], result.values[finite], rtol=1e-9)
+            if "min" in text:  # every choice misses the target from there
+                assert np.all(np.isinf(attained[~finite]))
         for state in range(mdp.n_states):
             expected = theirs[valuation_key(names, mdp.state_values[state].tolist(), like)]
             ours = result.values[state]

@@ -501,15 +501,10 @@ def policy_values(
         zero |= claim_zero
         one |= claim_one
     undecided = open_states & chosen
-    index = np.flatnonzero(undecided)
-    selected = mdp.matrix[policy[index]]
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    indptr[index + 1] = np.diff(selected.indptr)
-    np.cumsum(indptr, out=indptr)
-    chain = sp.csr_array((selected.data, selected.indices, indptr), shape=(n, n))
-    reach_one = _chain_backward(chain, undecided, one)
+    chain = induced_chain(mdp, policy, undecided)
+    reach_one = chain_backward(chain, undecided, one)
     zero |= undecided & ~reach_one
-    reach_zero = _chain_backward(chain, undecided, zero)
+    reach_zero = chain_backward(chain, undecided, zero)
     one |= undecided & ~reach_zero
     unknown = undecided & ~zero & ~one
     result = one.astype(np.float64)
@@ -521,7 +516,19 @@ def policy_values(
     return result
 
 
-def _chain_backward(chain: sp.csr_array, through: np.ndarray, targets: np.ndarray) -> np.ndarray:
+def induced_chain(mdp: MDP, policy: np.ndarray, states: np.ndarray) -> sp.csr_array:
+    """The policy's Markov chain (n x n): the chosen choice's row for ``states``, empty rows
+    elsewhere."""
+    n = mdp.n_states
+    index = np.flatnonzero(states)
+    selected = mdp.matrix[policy[index]]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indptr[index + 1] = np.diff(selected.indptr)
+    np.cumsum(indptr, out=indptr)
+    return sp.csr_array((selected.data, selected.indices, indptr), shape=(n, n))
+
+
+def chain_backward(chain: sp.csr_array, through: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """States of the chain with a path to ``targets`` through ``through`` states."""
     n = chain.shape[0]
     coo = chain.tocoo()

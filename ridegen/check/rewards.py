@@ -35,7 +35,14 @@ import numpy as np
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob1a, prob1e
 from ridegen.check.iterate import Precision, policy_iteration_statement
-from ridegen.check.policy import ChainSolver, MaybeSystem, attractor, maybe_system
+from ridegen.check.policy import (
+    ChainSolver,
+    MaybeSystem,
+    attractor,
+    chain_backward,
+    induced_chain,
+    maybe_system,
+)
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -169,6 +176,31 @@ def reachability_reward(
     policy[system.states] = system.choices[rows]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats)  # fmt: skip
+
+
+def policy_reward_values(
+    mdp: MDP,
+    state_rewards: np.ndarray,
+    action_rewards: np.ndarray,
+    target: np.ndarray,
+    policy: np.ndarray,
+) -> np.ndarray:
+    """The expected reward until ``target`` in the policy's induced Markov chain, solved on its
+    own: infinite where the chain may miss the target (from its graph), a sparse linear solve
+    elsewhere. States the policy leaves open (-1) take their first choice."""
+    rewards = choice_rewards(mdp, state_rewards, action_rewards)
+    open_states = ~target
+    policy = np.where(open_states & (policy < 0), mdp.choice_start[:-1], policy)
+    chain = induced_chain(mdp, policy, open_states)
+    stuck = open_states & ~chain_backward(chain, open_states, target)
+    may_miss = chain_backward(chain, open_states, stuck)
+    values = np.where(may_miss, np.inf, 0.0)
+    finite = np.flatnonzero(open_states & ~may_miss)
+    if finite.size:
+        part = chain[finite]
+        solver = ChainSolver(part[:, finite])
+        values[finite], _ = solver.solve(rewards[policy[finite]])
+    return values
 
 
 def decimal_rewards(rewards: np.ndarray) -> list[Fraction] | None:
