@@ -10,6 +10,25 @@ PROJECT = Path(__file__).resolve().parents[1]
 REFERENCE = PROJECT.parent / "shared" / "reference"
 MODELS = PROJECT / "models"
 
+# Expected costs with a zero-reward loop (stay at x=0) that never reaches "done": Rmin must not
+# take it. Optimum: try (1), then back at x=1 (free retry) or x=2 done: 2 from x=0.
+ZERO_LOOP = """mdp
+module m
+  x : [0..3] init 0;
+  [stay] x=0 -> (x'=0);
+  [try] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
+  [back] x=1 -> (x'=0);
+  [pay] x=1 -> (x'=3);
+  [] x=2 -> (x'=3);
+  [] x=3 -> (x'=3);
+endmodule
+rewards "cost"
+  [pay] true : 4;
+  [try] true : 1;
+endrewards
+label "done" = x=3;
+"""
+
 
 @pytest.fixture(scope="session")
 def reference() -> Path:

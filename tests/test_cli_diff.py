@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from conftest import REFERENCE
+from conftest import REFERENCE, ZERO_LOOP
 
 from ridegen.cli import cli
 
@@ -180,24 +180,8 @@ def test_bad_inputs() -> None:
     assert code == 2 and "--tol" in err
 
 
-REWARD_MODEL = """mdp
-module m
-  x : [0..3] init 0;
-  [stay] x=0 -> (x'=0);
-  [try] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
-  [back] x=1 -> (x'=0);
-  [pay] x=1 -> (x'=3);
-  [a] x=2 -> (x'=0);
-  [a] x=2 -> (x'=1);
-  [b] x=2 -> (x'=3);
-  [] x=3 -> (x'=3);
-endmodule
-rewards "cost"
-  [pay] true : 4;
-  [try] true : 1;
-endrewards
-label "done" = x=3;
-"""
+REWARD_MODEL = ZERO_LOOP.replace("  [] x=2 -> (x'=3);\n", "  [a] x=2 -> (x'=0);\n"
+                                 "  [a] x=2 -> (x'=1);\n  [b] x=2 -> (x'=3);\n")  # fmt: skip
 
 
 def reward_files(tmp_path: Path) -> tuple[str, str, str]:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import ZERO_LOOP
 from generators import random_prism_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
@@ -115,24 +116,6 @@ def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
                 assert ours == pytest.approx(float(expected), rel=1e-9, abs=1e-12), (text, state)
                 if result.exact_values is not None:
                     assert result.exact_values[state] == expected, (text, state)
-
-
-ZERO_LOOP = """mdp
-module m
-  x : [0..3] init 0;
-  [stay] x=0 -> (x'=0);
-  [try] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
-  [back] x=1 -> (x'=0);
-  [pay] x=1 -> (x'=3);
-  [] x=2 -> (x'=3);
-  [] x=3 -> (x'=3);
-endmodule
-rewards "cost"
-  [pay] true : 4;
-  [try] true : 1;
-endrewards
-label "done" = x=3;
-"""
 
 
 def test_zero_reward_loops_do_not_trap_rmin() -> None:
