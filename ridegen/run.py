@@ -352,9 +352,8 @@ def _constant_text(value: object) -> str:
 def _precision_bound(result: PropertyResult) -> float | None:
     if result.initial_exact is not None or isinstance(result.result, bool):
         return None
-    if result.reach is not None:
-        return result.reach.precision.bound
-    return None
+    solved = result.solved
+    return solved.precision.bound if solved is not None else None
 
 
 def run_prism(
@@ -395,11 +394,9 @@ def _best_choice(
     """Among choices of one state, the one that is best one step ahead of ``values``."""
     if len(choices) == 1:
         return choices[0]
-    with np.errstate(invalid="ignore"):
-        ahead = mdp.matrix[choices] @ values
+    ahead = mdp.matrix[choices] @ values
     if rewards is not None:
         ahead = ahead + rewards[choices]
-    ahead = np.nan_to_num(ahead, nan=np.inf if maximize else -np.inf)
     return choices[int(np.argmax(ahead) if maximize else np.argmin(ahead))]
 
 
@@ -432,12 +429,12 @@ def diff_strategy(
             hint="choose the property PRISM exported the strategy for with --property",
         )
     result = candidates[0]
-    reach = result.solved
-    assert reach is not None and result.prop.model is not None
+    solved = result.solved
+    assert solved is not None and result.prop.model is not None
     prop = result.prop
     mdp = prop.model.mdp
     by_tuple = {mdp.state_tuple(s): s for s in range(mdp.n_states)}
-    policy = reach.policy.copy()
+    policy = solved.policy.copy()
     differing: list[int] = []
     ambiguous = 0
     rewards = None
@@ -465,23 +462,23 @@ def diff_strategy(
         differing.append(state)
         if len(matching) > 1:
             ambiguous += 1
-        policy[state] = _best_choice(mdp, matching, reach.values, rewards, prop.direction == "max")
+        policy[state] = _best_choice(mdp, matching, solved.values, rewards, prop.direction == "max")
     assert prop.right_states is not None
     infinite = np.zeros(mdp.n_states, dtype=bool)
     if result.reward is not None:
         # States of infinite optimum are not compared: the values of the others do not
         # depend on the choices there (Rmax: none can be reached; Rmin: every choice misses).
         theirs = policy_reward_values(mdp, state_rewards, action_rewards, prop.right_states, policy)
-        infinite = np.isinf(reach.values)
+        infinite = np.isinf(solved.values)
         with np.errstate(invalid="ignore"):
-            deviation = np.where(infinite, 0.0, np.abs(theirs - reach.values))
-        tolerance = max(reach.precision.bound or 0.0, 1e-9 * max(1.0, float(
-            np.abs(reach.values[~infinite]).max(initial=0.0))))  # fmt: skip
+            deviation = np.where(infinite, 0.0, np.abs(theirs - solved.values))
+        tolerance = max(solved.precision.bound or 0.0, 1e-9 * max(1.0, float(
+            np.abs(solved.values[~infinite]).max(initial=0.0))))  # fmt: skip
     else:
         assert prop.left_states is not None
         theirs = policy_values(mdp, prop.left_states, prop.right_states, policy)
-        deviation = np.abs(theirs - reach.values)
-        tolerance = max(reach.precision.bound or 0.0, 1e-9)
+        deviation = np.abs(theirs - solved.values)
+        tolerance = max(solved.precision.bound or 0.0, 1e-9)
     worst = float(deviation.max(initial=0.0))
     agree = worst <= tolerance
     lines = [
@@ -499,11 +496,11 @@ def diff_strategy(
             f"  {int(infinite.sum())} states where the optimum is infinite are not compared"
         )
     for state in differing[:50]:
-        ours = int(reach.policy[state])
+        ours = int(solved.policy[state])
         lines.append(
             f"  {mdp.state_name(state)}: PRISM {mdp.action_of(int(policy[state]))}, ridegen "
             f"{mdp.action_of(ours) if ours >= 0 else '-'}; value under PRISM's "
-            f"{float(theirs[state])!r}, optimum {float(reach.values[state])!r}"
+            f"{float(theirs[state])!r}, optimum {float(solved.values[state])!r}"
         )
     verdict = "agree" if agree else "DIFFER"
     lines.append(
@@ -521,9 +518,9 @@ def diff_strategy(
             {
                 "state": mdp.state_name(s),
                 "prism": mdp.action_of(int(policy[s])),
-                "ridegen": mdp.action_of(int(reach.policy[s])) if reach.policy[s] >= 0 else None,
+                "ridegen": mdp.action_of(int(solved.policy[s])) if solved.policy[s] >= 0 else None,
                 "value_prism_strategy": json_number(theirs[s]),
-                "optimum": json_number(reach.values[s]),
+                "optimum": json_number(solved.values[s]),
             }
             for s in differing
         ],

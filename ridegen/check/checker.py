@@ -23,6 +23,7 @@ from ridegen.check.rewards import (
     cumulative_reward,
     instantaneous_reward,
     reachability_reward,
+    refuse_negative,
 )
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -153,7 +154,7 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
 def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:
     assert prop.model is not None and prop.reward is not None
     state_rewards, action_rewards = prop.model.rewards[prop.reward]
-    _refuse_negative(mdp, prop.reward, state_rewards, action_rewards)
+    refuse_negative(mdp, state_rewards, action_rewards, prop.reward)
     maximize = prop.direction == "max"
     path = prop.path
     if isinstance(path, Until):
@@ -176,30 +177,6 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
             f"total rewards ({prop.text}) are not supported",
             hint="use R[ F b ] (until b is reached) or R[ C<=k ] (within k steps)",
         )
-
-
-def _refuse_negative(
-    mdp: MDP, name: str, state_rewards: np.ndarray, action_rewards: np.ndarray
-) -> None:
-    """Name the first state where a reward is negative: the user has to find the item."""
-    negative_states = np.flatnonzero(state_rewards < 0)
-    negative_choices = np.flatnonzero(action_rewards < 0)
-    if negative_states.size:
-        state = int(negative_states[0])
-        what = f"the state reward {state_rewards[state]:g}"
-    elif negative_choices.size:
-        choice = int(negative_choices[0])
-        state = int(mdp.choice_state[choice])
-        action = mdp.action_of(choice) or "(unlabelled)"
-        what = f"the reward {action_rewards[choice]:g} for action {action}"
-    else:
-        return
-    structure = f'reward structure "{name}"' if name else "the reward structure"
-    raise RidegenError(
-        f"negative rewards are not supported: {structure} gives {what} in state "
-        f"{mdp.state_name(state)}",
-        hint="ridegen, like PRISM's default engines, needs rewards >= 0",
-    )
 
 
 def _decide_bound(prop: Property, outcome: PropertyResult) -> None:

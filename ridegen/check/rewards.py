@@ -83,13 +83,33 @@ class BoundedRewardResult:
 
 def choice_rewards(mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray) -> np.ndarray:
     """The reward of taking each choice: its state's reward plus its action's."""
-    rewards = state_rewards[mdp.choice_state] + action_rewards
-    if np.any(rewards < 0) or np.any(state_rewards < 0):
-        raise RidegenError(
-            "negative rewards are not supported",
-            hint="ridegen, like PRISM's default engines, needs rewards >= 0",
-        )
-    return rewards
+    refuse_negative(mdp, state_rewards, action_rewards)
+    return state_rewards[mdp.choice_state] + action_rewards
+
+
+def refuse_negative(
+    mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray, name: str | None = None
+) -> None:
+    """Refuse negative rewards, naming the first state that has one: the user has to find
+    the reward item."""
+    negative_states = np.flatnonzero(state_rewards < 0)
+    negative_choices = np.flatnonzero(action_rewards < 0)
+    if negative_states.size:
+        state = int(negative_states[0])
+        what = f"the state reward {state_rewards[state]:g}"
+    elif negative_choices.size:
+        choice = int(negative_choices[0])
+        state = int(mdp.choice_state[choice])
+        action = mdp.action_of(choice) or "(unlabelled)"
+        what = f"the reward {action_rewards[choice]:g} for action {action}"
+    else:
+        return
+    structure = f'reward structure "{name}"' if name else "the reward structure"
+    raise RidegenError(
+        f"negative rewards are not supported: {structure} gives {what} in state "
+        f"{mdp.state_name(state)}",
+        hint="ridegen, like PRISM's default engines, needs rewards >= 0",
+    )
 
 
 def reachability_reward(
@@ -265,7 +285,7 @@ def instantaneous_reward(
     mdp: MDP, state_rewards: np.ndarray, steps: int, maximize: bool
 ) -> BoundedRewardResult:
     """R[ I=k ]: the state reward expected at step k, by backward induction."""
-    choice_rewards(mdp, state_rewards, np.zeros(mdp.n_choices))
+    refuse_negative(mdp, state_rewards, np.zeros(mdp.n_choices))
     return _induction(mdp, state_rewards.astype(np.float64), np.zeros(mdp.n_choices), steps,
                       maximize)  # fmt: skip
 
