@@ -140,7 +140,8 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
             show_default=True,
             help="lp: the paper's linear program (HiGHS); pi: policy iteration; ii: interval "
             "iteration (sound bounds); vi: value iteration (no guarantee); auto picks by size "
-            "and says which it used.",
+            "and says which it used. For probabilities; expected rewards always use policy "
+            "iteration.",
         ),
         click.option(
             "--epsilon",
