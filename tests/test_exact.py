@@ -122,6 +122,17 @@ def test_automatic_exactness_is_bounded() -> None:
     assert floats.exact_values is None and "exact_skipped" not in floats.stats
 
 
+def test_a_hopeless_exact_solve_stops_early() -> None:
+    """The exact solve of a 16 x 16 grid walk is on course for far more than its budget: it
+    stops after a few pivots, saying so, and the same grid with a budget it can meet (6 x 6)
+    is still solved exactly."""
+    mdp, phi, psi = grid_walk(16, np.random.default_rng(0))
+    automatic = until(mdp, phi, psi, maximize=True)
+    assert re.search(r"predicted after \d+ of \d+ pivots", automatic.stats["exact_skipped"])
+    mdp, phi, psi = grid_walk(6, np.random.default_rng(1))
+    assert until(mdp, phi, psi, maximize=True).exact_values is not None
+
+
 def test_the_budget_and_insisting() -> None:
     mdp, phi, psi = grid_walk(6, np.random.default_rng(1))
     yes, no = prob1e(mdp, phi, psi), prob0a(mdp, phi, psi)

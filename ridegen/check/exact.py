@@ -12,6 +12,7 @@ The same improvement, with choice rewards as the constants, makes expected rewar
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -34,7 +35,12 @@ numbers, not the number of states, decides the cost: consensus (486 maybe states
 251/4080) needs 3e6 bits and 0.1 s, while on road grids with trial counts out of 500 the
 values of 273 maybe states need 2e7 bits (0.25 s), of 479 states 1e8 (1.6 s), of 681 states
 5e8 (9 s, denominators of 3,300 bits). The budget (about half a second of work) is counted,
-not timed, so the same model always gets the same answer."""
+not timed, so the same model always gets the same answer; a solve on course for many times the
+budget stops after a few pivots (:meth:`Budget.extrapolate`)."""
+
+
+HOPELESS = 4
+"""The exact solve stops early once it is predicted to spend this many times its budget."""
 
 
 class ExactTooCostly(Exception):
@@ -47,6 +53,30 @@ class Budget:
     def __init__(self, limit: int | None) -> None:
         self.limit = limit
         self.spent = 0
+        self._checkpoint = 0
+
+    def extrapolate(self, done: int, total: int) -> None:
+        """Give up early on an elimination that is on course for many times the limit.
+
+        At ``done`` = 32, 64, 128, ... pivots the work so far is compared with that at half as
+        many: their ratio gives the growth exponent (at least 1), and the work of all ``total``
+        pivots is predicted from it. Later pivots cost more, not less, as the fractions grow
+        (on a road grid the exponent is about 2.5), so a prediction of :data:`HOPELESS` times
+        the limit is a safe reason to stop.
+        """
+        if self.limit is None or done < 32 or done & (done - 1):
+            return
+        earlier = self._checkpoint
+        self._checkpoint = self.spent
+        if not earlier or not self.spent:
+            return
+        exponent = max(1.0, math.log2(self.spent / earlier))
+        predicted = self.spent * (total / done) ** exponent
+        if predicted > HOPELESS * self.limit:
+            raise ExactTooCostly(
+                f"exact values would need more than {self.limit} bits of work (about "
+                f"{predicted:.0e} predicted after {done} of {total} pivots)"
+            )
 
     def charge(self, value: Fraction) -> None:
         if self.limit is not None:
@@ -148,7 +178,8 @@ def solve_chain_exact(
         for j in equation:
             if j != i:
                 holders[j].add(i)
-    for i in order:
+    for done, i in enumerate(order):
+        budget.extrapolate(done, k)
         pivot_row = equations[i]
         pivot = pivot_row.get(i, Fraction(0))
         if pivot == 0:
