@@ -243,25 +243,37 @@ def _collector_paused() -> Iterator[None]:
 
 
 def _parse(source: SourceText) -> Environment:
-    scanned = scan_trials(source.text)
-    if scanned is not None:
-        try:
-            return _parse_with(source, scanned)
-        except RidegenError:
-            pass  # the YAML path is the definition: it finds the error and its position
-    return _parse_with(source, None)
+    return _parse_with(source, scan_trials(source.text))
 
 
 def _parse_with(source: SourceText, scanned: ScannedTrials | None) -> Environment:
-    """Read the file; with ``scanned``, only the text before its trials goes through YAML."""
+    """Read and check the file, its trials ``scanned`` from the text where they could be.
+
+    Whatever goes wrong in reading the scanned form, the YAML path reads the file again: it is
+    the definition, and finds the error and its position. Checks after reading
+    (:func:`validate_road_map`) locate their errors themselves, so they run once.
+    """
+    environment = None
+    if scanned is not None:
+        with contextlib.suppress(RidegenError):
+            environment = _read(source, scanned)
+    if environment is None:
+        environment = _read(source, None)
+    if isinstance(environment, RoadMap):
+        validate_road_map(environment)
+    return environment
+
+
+def _read(source: SourceText, scanned: ScannedTrials | None) -> Environment:
+    """The file's shape; with ``scanned``, only the text before its trials goes through YAML."""
     reader = _Reader(source)
     if scanned is None:
         root = reader.compose()
     else:
         root = _Reader(SourceText(source.text[: scanned.start], source.name)).compose()
-        if "trials" in reader.mapping(root, "the environment file"):
-            raise RidegenError("trials given twice")
     keys = reader.mapping(root, "the environment file")
+    if scanned is not None and ("trials" in keys or "regions" not in keys or "states" in keys):
+        raise RidegenError("not a road map with one trials section")
     if "regions" in keys and "states" in keys:
         raise reader.error(
             "an environment has either 'regions' (a road map) or 'states' (a generic MDP), "
@@ -269,9 +281,7 @@ def _parse_with(source: SourceText, scanned: ScannedTrials | None) -> Environmen
             keys["states"][0],
         )
     if "regions" in keys:
-        road_map = reader.road_map(root, scanned.trials if scanned is not None else None)
-        validate_road_map(road_map)
-        return road_map
+        return reader.road_map(root, scanned.trials if scanned is not None else None)
     if "states" in keys:
         return reader.generic(root)
     raise reader.error(

@@ -69,6 +69,15 @@ def test_edits_get_the_yaml_paths_answer(old: str, new: str) -> None:
     assert through_default(text) == through_yaml(text)
 
 
+def test_a_generic_mdp_with_a_trials_section_is_refused_as_without() -> None:
+    fig3 = (MODELS / "fig3.yaml").read_text()
+    text = fig3 + "trials:\n  R1-I2:\n    GoRight: {R3: 425}\n"
+    assert scan_trials(text) is not None
+    refused = through_default(text)
+    assert isinstance(refused, str) and "unknown key 'trials'" in refused
+    assert refused == through_yaml(text)
+
+
 def test_trials_not_last_or_without_final_newline_decline() -> None:
     head, trials = RIDE.split("trials:\n")
     assert scan_trials(head.replace("start:", "trials:\n" + trials + "start:")) is None
