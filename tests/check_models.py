@@ -42,6 +42,21 @@ def fig3() -> MDP:
     )
 
 
+def wait_or_go() -> tuple[MDP, np.ndarray, np.ndarray]:
+    """Pmax = 1 at s0 only by "go"; "wait" keeps s0 in Qyes forever without reaching psi."""
+    mdp = MDP.from_choices(
+        3,
+        [
+            (0, "wait", {0: 1.0}),
+            (0, "go", {1: 0.5, 0: 0.5}),
+            (1, "stay", {1: 1.0}),
+            (2, "stay", {2: 1.0}),
+        ],
+        initial_state=0,
+    )
+    return mdp, np.array([True, False, False]), np.array([False, True, False])
+
+
 def fig3_sets(mdp: MDP) -> tuple[np.ndarray, np.ndarray]:
     """phi = !R3, psi = R2: the paper's Pmax=? [ !R3 U R2 ]."""
     return ~mdp.labels["R3"], mdp.labels["R2"].copy()

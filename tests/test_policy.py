@@ -19,6 +19,7 @@ from check_models import (
     storm_mdp,
     storm_values,
     to_fraction,
+    wait_or_go,
 )
 
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
@@ -120,18 +121,7 @@ def test_qualitative_choices() -> None:
     policy = qualitative_policy(mdp, phi, psi, yes, no, maximize=False)
     assert policy.tolist() == [0, 3, -1, -1]
     # Pmax: a Qyes state that is not psi needs a choice staying in Qyes and reaching psi
-    loop = MDP.from_choices(
-        3,
-        [
-            (0, "wait", {0: 1.0}),
-            (0, "go", {1: 0.5, 0: 0.5}),
-            (1, "stay", {1: 1.0}),
-            (2, "stay", {2: 1.0}),
-        ],
-        initial_state=0,
-    )
-    phi = np.array([True, False, False])
-    psi = np.array([False, True, False])
+    loop, phi, psi = wait_or_go()
     yes, no = prob1e(loop, phi, psi), prob0a(loop, phi, psi)
     assert yes.tolist() == [True, True, False]
     assert qualitative_policy(loop, phi, psi, yes, no, maximize=True).tolist() == [1, -1, -1]

@@ -24,11 +24,11 @@ from check_models import (
     storm_mdp,
     storm_values,
     to_fraction,
+    wait_or_go,
 )
 
 from ridegen.check.reach import AUTO_LP_STATES, METHODS, bounded_until, until, verify_policy
 from ridegen.errors import RidegenError
-from ridegen.mdp import MDP
 
 
 def prism_sizes(reference) -> list[tuple[int, int, int]]:
@@ -166,19 +166,8 @@ def test_bounded_until_against_storm(seed: int) -> None:
 
 
 def test_yes_states_get_a_choice_that_reaches_psi() -> None:
-    """Pmax = 1 at s0 only by "go"; "wait" keeps it in Qyes forever without reaching psi."""
-    mdp = MDP.from_choices(
-        3,
-        [
-            (0, "wait", {0: 1.0}),
-            (0, "go", {1: 0.5, 0: 0.5}),
-            (1, "stay", {1: 1.0}),
-            (2, "stay", {2: 1.0}),
-        ],
-        initial_state=0,
-    )
-    phi = np.array([True, False, False])
-    psi = np.array([False, True, False])
+    """Pmax = 1 at s0 only by "go" (see :func:`check_models.wait_or_go`)."""
+    mdp, phi, psi = wait_or_go()
     result = until(mdp, phi, psi, maximize=True)
     assert result.values.tolist() == [1.0, 1.0, 0.0]
     assert mdp.action_of(int(result.policy[0])) == "go"

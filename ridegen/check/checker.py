@@ -88,11 +88,8 @@ class PropertyResult:
     @property
     def policy(self) -> np.ndarray | None:
         """The stationary policy attaining the values (not for step-bounded properties)."""
-        if self.reach is not None:
-            return self.reach.policy
-        if self.reward is not None:
-            return self.reward.policy
-        return None
+        solved = self.solved
+        return solved.policy if solved is not None else None
 
     @property
     def solved(self) -> ReachabilityResult | RewardResult | None:

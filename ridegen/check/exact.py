@@ -23,6 +23,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import MaybeSystem
+from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
 AUTO_EXACT_STATES = 5_000
@@ -113,6 +114,16 @@ def all_values(solution: ExactSolution, system: MaybeSystem, outside: list) -> l
     for i, s in enumerate(system.states.tolist()):
         values[s] = solution.values[i]
     return values
+
+
+def require_exact_probabilities(mdp: MDP) -> None:
+    """exact=True on a model with floating-point probabilities is the user's error."""
+    if mdp.exact is None:
+        raise RidegenError(
+            "exact values need exact transition probabilities, and this model has none",
+            hint="probabilities given as decimals, fractions or trial counts are exact; "
+            "drop --exact to compute in floating point",
+        )
 
 
 def worth_trying(mdp: MDP, system: MaybeSystem) -> bool:

@@ -108,12 +108,8 @@ def until(
         raise RidegenError(f"unknown method {method!r}", hint="use one of " + ", ".join(METHODS))
     if not (isinstance(epsilon, float | int) and 0.0 < float(epsilon) < 1.0):
         raise RidegenError(f"epsilon must be a number between 0 and 1, got {epsilon!r}")
-    if exact and mdp.exact is None:
-        raise RidegenError(
-            "exact values need exact transition probabilities, and this model has none",
-            hint="probabilities given as decimals, fractions or trial counts are exact; "
-            "drop --exact to compute in floating point",
-        )
+    if exact:
+        exact_solver.require_exact_probabilities(mdp)
     stats: dict = {
         "states": mdp.n_states,
         "choices": mdp.n_choices,

@@ -125,11 +125,8 @@ def reachability_reward(
     ``exact`` as for :func:`ridegen.check.reach.until`: None tries exact values on small models
     with exact probabilities and decimal rewards, True insists, False keeps to floats.
     """
-    if exact and mdp.exact is None:
-        raise RidegenError(
-            "exact values need exact transition probabilities, and this model has none",
-            hint="drop --exact to compute in floating point",
-        )
+    if exact:
+        exact_solver.require_exact_probabilities(mdp)
     clock = time.perf_counter()
     rewards = choice_rewards(mdp, state_rewards, action_rewards)
     everywhere = np.ones(mdp.n_states, dtype=bool)
