@@ -224,6 +224,53 @@ def test_solver_on_a_fast_mixing_chain() -> None:
     assert solver.error_bound(residual) == pytest.approx(10 * residual, rel=1e-3)
 
 
+def _grid_chain(side: int, rng: np.random.Generator, leave: float) -> sp.csr_array:
+    """A random walk on a side x side grid that leaves with probability ``leave`` per step."""
+    k = side * side
+    cell = np.arange(k)
+    row, col = np.divmod(cell, side)
+    sources, targets = [], []
+    for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        inside = (row + dr >= 0) & (row + dr < side) & (col + dc >= 0) & (col + dc < side)
+        sources.append(cell[inside])
+        targets.append((row[inside] + dr) * side + col[inside] + dc)
+    source, target = np.concatenate(sources), np.concatenate(targets)
+    weight = rng.uniform(0.1, 1.0, len(source))
+    weight *= (1 - leave) / np.bincount(source, weights=weight, minlength=k)[source]
+    return sp.csr_array((weight, (source, target)), shape=(k, k))
+
+
+def test_solver_reuses_the_previous_chains_order() -> None:
+    """Policy iteration's next chain is factorised in the previous order, with the same values."""
+    rng = np.random.default_rng(7)
+    first = _grid_chain(60, rng, 0.02)
+    second = _grid_chain(60, rng, 0.02)  # same pattern, other probabilities
+    rhs = rng.uniform(0.0, 0.02, first.shape[0])
+    previous = ChainSolver(first)
+    assert previous.uses_lu and not previous.reused_order
+    solver = ChainSolver(second, previous=previous)
+    assert solver.reused_order
+    x, residual = solver.solve(rhs)
+    fresh, _ = ChainSolver(second).solve(rhs)
+    assert residual < 1e-14
+    np.testing.assert_allclose(x, fresh, rtol=0, atol=1e-13)
+    assert solver.error_bound(residual) == pytest.approx(ChainSolver(second).error_bound(residual))
+
+
+def test_solver_drops_an_order_that_fills_in() -> None:
+    """An order made for another pattern would fill in: the solver orders afresh instead."""
+    rng = np.random.default_rng(8)
+    grid = _grid_chain(60, rng, 0.02)
+    shuffle = rng.permutation(grid.shape[0])
+    scrambled = sp.csr_array(grid[shuffle][:, shuffle])
+    rhs = rng.uniform(0.0, 0.02, grid.shape[0])
+    solver = ChainSolver(scrambled, previous=ChainSolver(grid))
+    assert solver.uses_lu and not solver.reused_order
+    x, residual = solver.solve(rhs)
+    assert residual < 1e-14
+    np.testing.assert_allclose(x, ChainSolver(scrambled).solve(rhs)[0], rtol=0, atol=1e-13)
+
+
 def test_values_of_fig3_policies_against_storm() -> None:
     mdp = fig3()
     phi, psi = fig3_sets(mdp)

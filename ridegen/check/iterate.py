@@ -449,14 +449,13 @@ def policy_iteration(
     rows = initial_policy(system, maximize) if rows is None else rows.copy()
     sign = 1.0 if maximize else -1.0
     iterations = 0
-    prefer_lu = False
+    solver: ChainSolver | None = None
     while True:
         iterations += 1
         matrix, rhs = system.chain(rows)
-        solver = ChainSolver(matrix, prefer_lu)
+        solver = ChainSolver(matrix, previous=solver)
         x, solve_residual = solver.solve(rhs)
         x = np.clip(x, 0.0, 1.0)
-        prefer_lu = prefer_lu or solver.uses_lu
         q = system.q(x)
         best = system.best(q, maximize)
         improve = sign * (best - q[rows]) > tolerance

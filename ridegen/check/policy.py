@@ -40,6 +40,9 @@ THIN_ENVELOPE = 0.5
 KRYLOV_ACCEPT = 10.0
 """A Krylov solution is kept when its residual is within this factor of the target."""
 
+REUSE_FILL = 1.5
+"""A factorisation in an earlier chain's order is kept while its fill stays within this factor."""
+
 STEPS_TOLERANCE = 1e-6
 """Target residual for the expected-steps solve behind an error bound (any value < 1 is valid)."""
 
@@ -314,24 +317,76 @@ class ChainSolver:
     stays sparse). Others try BiCGSTAB (Jacobi-preconditioned) first and fall back to LU:
     chains that mix fast (random, expander-like graphs, where LU fills in catastrophically)
     converge in a few dozen iterations, and chains that mix slowly are in practice long and
-    thin. ``prefer_lu`` skips the Krylov attempt (policy iteration passes it on once a chain of
-    the model needed LU).
+    thin. ``prefer_lu`` skips the Krylov attempt. ``previous`` is the solver of policy
+    iteration's previous chain: LU if that one needed LU, and in its fill-reducing order.
     """
 
-    def __init__(self, matrix: sp.csr_array, prefer_lu: bool = False) -> None:
+    def __init__(
+        self,
+        matrix: sp.csr_array,
+        prefer_lu: bool = False,
+        previous: ChainSolver | None = None,
+    ) -> None:
         k = matrix.shape[0]
         self.k = k
         self.system = (sp.eye_array(k, format="csr") - matrix).tocsc()
         self.lu: sla.SuperLU | None = None
+        self.ordering: np.ndarray | None = None
+        self.fill = 0
+        self.reused_order = False
         self.name = "lu"
-        if k <= DIRECT_SOLVE_STATES or prefer_lu or thin(self.system):
-            self.lu = sla.splu(self.system)
+        prefer_lu = prefer_lu or (previous is not None and previous.uses_lu)
+        if previous is not None and previous.ordering is not None and len(previous.ordering) == k:
+            self._factor_in(previous.ordering, previous.fill)
+        elif k <= DIRECT_SOLVE_STATES or prefer_lu or thin(self.system):
+            self._factor()
         else:
             diagonal = self.system.diagonal()
             self.preconditioner = sla.LinearOperator(
                 (k, k), matvec=lambda v: v / diagonal, dtype=np.float64
             )
             self.name = "bicgstab"
+
+    def _factor(self) -> None:
+        """Sparse LU in SuperLU's own (COLAMD) order, with partial pivoting."""
+        self.lu = sla.splu(self.system)
+        self.ordering = np.argsort(self.lu.perm_c)
+        self.fill = self.lu.nnz
+        self.reused_order = False
+
+    def _factor_in(self, ordering: np.ndarray, fill: int) -> None:
+        """Sparse LU in an earlier chain's order, without pivoting, else :meth:`_factor`.
+
+        Policy iteration's chains differ only in the rows that switched, and the choices of a
+        state mostly share successors, so the previous fill-reducing order serves again and
+        saves SuperLU's ordering (about a third of a factorisation). I - P of a chain that
+        leaves with probability 1 is a nonsingular M-matrix, for which elimination on the
+        diagonal is stable. A zero pivot, or fill beyond :data:`REUSE_FILL` times the earlier
+        one, goes back to a fresh order.
+        """
+        try:
+            lu = sla.splu(
+                self.system[ordering][:, ordering].tocsc(),
+                permc_spec="NATURAL",
+                diag_pivot_thresh=0.0,
+            )
+        except RuntimeError:
+            self._factor()
+            return
+        if lu.nnz > REUSE_FILL * fill:
+            self._factor()
+            return
+        self.lu, self.ordering, self.fill = lu, ordering, fill
+        self.reused_order = True
+
+    def _lu_solve(self, rhs: np.ndarray) -> np.ndarray:
+        assert self.lu is not None
+        if not self.reused_order:
+            return self.lu.solve(rhs)
+        assert self.ordering is not None
+        x = np.empty_like(rhs)
+        x[self.ordering] = self.lu.solve(rhs[self.ordering])
+        return x
 
     def _solve_once(self, rhs: np.ndarray, target: float) -> np.ndarray:
         if self.lu is None:
@@ -349,9 +404,9 @@ class ChainSolver:
             )
             if self.residual(x, rhs) <= KRYLOV_ACCEPT * target:
                 return x
-            self.lu = sla.splu(self.system)
+            self._factor()
             self.name = "bicgstab, then lu"
-        return self.lu.solve(rhs)
+        return self._lu_solve(rhs)
 
     def residual(self, x: np.ndarray, rhs: np.ndarray) -> float:
         return float(np.abs(rhs - self.system @ x).max(initial=0.0))
@@ -368,7 +423,7 @@ class ChainSolver:
         for _ in range(2):
             if residual <= target:
                 break
-            better = x + self.lu.solve(rhs - self.system @ x)
+            better = x + self._lu_solve(rhs - self.system @ x)
             better_residual = self.residual(better, rhs)
             if better_residual >= residual:
                 break

@@ -156,10 +156,11 @@ def reachability_reward(
     system = replace(system, to_yes=costs)
     sign = 1.0 if maximize else -1.0
     rounds = 0
+    solver: ChainSolver | None = None
     while True:
         rounds += 1
         matrix, rhs = system.chain(rows)
-        solver = ChainSolver(matrix)
+        solver = ChainSolver(matrix, previous=solver)
         x, residual = solver.solve(rhs)
         with np.errstate(invalid="ignore"):
             q = system.q(x)
