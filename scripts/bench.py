@@ -21,6 +21,7 @@ from the first row's values beside the precision both claim.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import resource
@@ -93,6 +94,7 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
         path = "lark"
         model = load_model(source, max_states=10**8)
     built = time.perf_counter()
+    yardstick = _yardstick(model.mdp)
     prop = parse_property_text(PROPERTY, model)[0]
     # auto: ridegen's defaults (exact values where cheap); a named method: its floats alone
     result = check_property(prop, Options(method=method, exact=None if method == "auto" else False))
@@ -116,7 +118,26 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
         "precision_bound": result.reach.precision.bound,
         "value": result.initial_value,
         "maybe": int(result.reach.maybe.sum()),
+        "yardstick": yardstick,
     }
+
+
+def _yardstick(mdp) -> float:  # type: ignore[no-untyped-def]
+    """Seconds of one pass over the transitions (a sparse matrix-vector product), the best of 20.
+
+    Linear work whose cost per transition still grows with size on a real machine (the arrays
+    outgrow the caches), so the table's growth section divides each step's growth by its growth.
+    """
+    import numpy as np
+
+    matrix = mdp.matrix
+    x = np.random.default_rng(0).random(matrix.shape[1])
+    best = float("inf")
+    for _ in range(20):
+        start = time.perf_counter()
+        matrix @ x
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def work_storm(model_path: str, values_path: str) -> dict:
@@ -224,7 +245,47 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
                     row[f"check_{method}"]["storm_difference"] = float(np.abs(ours - theirs).max())
         rows.append(row)
         print_row(row, args.methods.split(","), flush=True)
+    print_growth(rows, args.methods.split(",")[0])
     return rows
+
+
+GROWTH_STEPS = ("export", "parse", "build", "solve", "check")
+
+
+def print_growth(rows: list[dict], method: str) -> None:
+    """Growth of each step between consecutive sizes, beside that of the transitions.
+
+    Each step's factor is shown alone and divided by the yardstick's (a linear pass over the
+    transitions, timed in the same process): about 1 or below is linear on this machine.
+    """
+    done = [r for r in rows if "error" not in r[f"check_{method}"] and "total" in r["export"]]
+    if len(done) < 2:
+        return
+    print()
+    print(
+        "| states | transitions x | linear pass x | "
+        + " | ".join(f"{step} x (/ linear)" for step in GROWTH_STEPS)
+        + " |"
+    )
+    print("|" + " --- |" * (3 + len(GROWTH_STEPS)))
+    for before, after in itertools.pairwise(done):
+        old, new = before[f"check_{method}"], after[f"check_{method}"]
+        pass_factor = new["yardstick"] / old["yardstick"]
+        cells = []
+        for step in GROWTH_STEPS:
+            if step == "export":
+                factor = after["export"]["total"] / before["export"]["total"]
+            else:
+                key = "total" if step == "check" else step
+                factor = new[key] / old[key]
+            cells.append(f"{factor:.1f} ({factor / pass_factor:.2f})")
+        print(
+            f"| {old['states']:,} -> {new['states']:,} "
+            f"| {new['transitions'] / old['transitions']:.1f} | {pass_factor:.1f} | "
+            + " | ".join(cells)
+            + " |",
+            flush=True,
+        )
 
 
 HEADER = (
