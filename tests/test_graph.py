@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from check_models import (
     big_random_mdp,
+    chain_mdp,
     fig3,
     fig3_sets,
     random_mdp,
@@ -19,6 +20,7 @@ from check_models import (
 from hypothesis import given
 from hypothesis import strategies as st
 
+from ridegen.check import graph
 from ridegen.check.graph import (
     backward_reachable,
     concatenated_ranges,
@@ -82,6 +84,30 @@ def test_against_storm_on_generated_models(seed: int) -> None:
         zero, one = storm_prob01(model, phi, psi, maximize=False)
         np.testing.assert_array_equal(prob0e(mdp, phi, psi), zero)
         np.testing.assert_array_equal(prob1a(mdp, phi, psi), one)
+
+
+@pytest.mark.parametrize("small", [0, 10**9])
+def test_layers_in_numpy_and_entry_by_entry_agree_with_storm(monkeypatch, small: int) -> None:
+    """Prob0E and Prob1E with every frontier in numpy (0) or every one entry by entry."""
+    monkeypatch.setattr(graph, "SMALL_FRONTIER", small)
+    rng = np.random.default_rng(2000 + small % 7)
+    for case in range(40):
+        n = int(rng.integers(1, 300))
+        mdp = random_mdp(rng, n, max_choices=int(rng.integers(1, 5)))
+        phi, psi = random_sets(rng, n, eventually=case % 3 == 0)
+        model = storm_mdp(mdp, phi, psi)
+        np.testing.assert_array_equal(
+            prob1e(mdp, phi, psi), storm_prob01(model, phi, psi, maximize=True)[1]
+        )
+        np.testing.assert_array_equal(
+            prob0e(mdp, phi, psi), storm_prob01(model, phi, psi, maximize=False)[0]
+        )
+    mdp, phi, psi = chain_mdp(3000, 0.45)
+    stats: dict = {}
+    one = prob1e(mdp, phi, psi, stats)
+    # one search, the drops propagated to the end of the chain, one search to confirm
+    assert stats["prob1e_iterations"] == 2 and stats["prob1e_layers"] == 3000
+    np.testing.assert_array_equal(one, storm_prob01(storm_mdp(mdp, phi, psi), phi, psi, True)[1])
 
 
 def test_empty_and_full_sets() -> None:

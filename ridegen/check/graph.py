@@ -130,6 +130,11 @@ def prob0e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
     layers = 0
     while len(frontier):
         layers += 1
+        if len(frontier) <= SMALL_FRONTIER:
+            frontier = _attract_few(
+                frontier, graph, choice_state, hit, open_choices, candidate, attractor
+            )
+            continue
         entries = concatenated_ranges(graph.start[frontier], graph.start[frontier + 1])
         choices = graph.choice[entries]
         choices = distinct(choices[~hit[choices]], stamp)
@@ -192,6 +197,11 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
         current[frontier] = False
         while len(frontier):
             layers += 1
+            if len(frontier) <= SMALL_FRONTIER:
+                frontier = _drop_few(
+                    frontier, graph, choice_state, outside, safe_choices, current, psi
+                )
+                continue
             entries = concatenated_ranges(graph.start[frontier], graph.start[frontier + 1])
             choices, counts = np.unique(graph.choice[entries], return_counts=True)
             unsafe = choices[outside[choices] == 0]
@@ -204,6 +214,65 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
         stats["prob1e_iterations"] = rounds
         stats["prob1e_layers"] = layers
     return current
+
+
+SMALL_FRONTIER = 16
+"""Frontiers up to this many states are processed entry by entry in Python.
+
+A numpy layer costs some 30 us whatever its size, which dominates on long roads and chains (one
+state per layer: 10^5 layers took 3 s); a plain loop over a few entries costs a few us."""
+
+
+def _attract_few(
+    frontier: np.ndarray,
+    graph: Incoming,
+    choice_state: np.ndarray,
+    hit: np.ndarray,
+    open_choices: np.ndarray,
+    candidate: np.ndarray,
+    attractor: np.ndarray,
+) -> np.ndarray:
+    """One layer of :func:`prob0e` for a small frontier, entry by entry (the same sets)."""
+    start, choice_of = graph.start, graph.choice
+    joining = []
+    for state in frontier.tolist():
+        for entry in range(int(start[state]), int(start[state + 1])):
+            choice = int(choice_of[entry])
+            if hit[choice]:
+                continue
+            hit[choice] = True
+            owner = int(choice_state[choice])
+            open_choices[owner] -= 1
+            if open_choices[owner] == 0 and candidate[owner] and not attractor[owner]:
+                attractor[owner] = True
+                joining.append(owner)
+    return np.array(joining, dtype=np.int64)
+
+
+def _drop_few(
+    frontier: np.ndarray,
+    graph: Incoming,
+    choice_state: np.ndarray,
+    outside: np.ndarray,
+    safe_choices: np.ndarray,
+    current: np.ndarray,
+    psi: np.ndarray,
+) -> np.ndarray:
+    """One layer of :func:`prob1e`'s drop propagation for a small frontier, entry by entry."""
+    start, choice_of = graph.start, graph.choice
+    dropped = []
+    for state in frontier.tolist():
+        for entry in range(int(start[state]), int(start[state + 1])):
+            choice = int(choice_of[entry])
+            outside[choice] += 1
+            if outside[choice] != 1:
+                continue
+            owner = int(choice_state[choice])
+            safe_choices[owner] -= 1
+            if safe_choices[owner] == 0 and current[owner] and not psi[owner]:
+                current[owner] = False
+                dropped.append(owner)
+    return np.array(dropped, dtype=np.int64)
 
 
 def distinct(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
