@@ -122,31 +122,31 @@ def prob0e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
     graph = incoming(mdp)
     choice_state = mdp.choice_state
     open_choices = np.diff(mdp.choice_start).astype(np.int64)
-    candidate = phi & ~psi
-    hit = np.zeros(mdp.n_choices, dtype=bool)
+    free = phi & ~psi
+    candidate = free.copy()
+    touched = np.zeros(mdp.n_choices, dtype=np.int64)
     stamp = np.zeros(mdp.n_choices, dtype=np.int64)
-    attractor = psi.copy()
     frontier = np.flatnonzero(psi)
     layers = 0
     while len(frontier):
         layers += 1
         if len(frontier) <= SMALL_FRONTIER:
-            frontier = _attract_few(
-                frontier, graph, choice_state, hit, open_choices, candidate, attractor
+            frontier = _count_down_few(
+                frontier, graph, choice_state, touched, open_choices, free, psi
             )
             continue
         entries = concatenated_ranges(graph.start[frontier], graph.start[frontier + 1])
         choices = graph.choice[entries]
-        choices = distinct(choices[~hit[choices]], stamp)
-        hit[choices] = True
+        choices = distinct(choices[touched[choices] == 0], stamp)
+        touched[choices] = 1
         states = choice_state[choices]
         np.subtract.at(open_choices, states, 1)
-        joining = states[(open_choices[states] == 0) & candidate[states] & ~attractor[states]]
-        attractor[joining] = True
+        joining = states[(open_choices[states] == 0) & free[states]]
+        free[joining] = False
         frontier = np.unique(joining)
     if stats is not None:
         stats["prob0e_layers"] = layers
-    return ~attractor
+    return ~(psi | (candidate & ~free))
 
 
 def prob1a(
@@ -198,7 +198,7 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
         while len(frontier):
             layers += 1
             if len(frontier) <= SMALL_FRONTIER:
-                frontier = _drop_few(
+                frontier = _count_down_few(
                     frontier, graph, choice_state, outside, safe_choices, current, psi
                 )
                 continue
@@ -223,56 +223,36 @@ A numpy layer costs some 30 us whatever its size, which dominates on long roads 
 state per layer: 10^5 layers took 3 s); a plain loop over a few entries costs a few us."""
 
 
-def _attract_few(
+def _count_down_few(
     frontier: np.ndarray,
     graph: Incoming,
     choice_state: np.ndarray,
-    hit: np.ndarray,
-    open_choices: np.ndarray,
-    candidate: np.ndarray,
-    attractor: np.ndarray,
+    touched: np.ndarray,
+    counters: np.ndarray,
+    free: np.ndarray,
+    protected: np.ndarray,
 ) -> np.ndarray:
-    """One layer of :func:`prob0e` for a small frontier, entry by entry (the same sets)."""
+    """One layer of :func:`prob0e` or :func:`prob1e` for a small frontier, entry by entry.
+
+    The same sets as their numpy layers: a choice counts once, the first time one of its
+    successors is in a frontier (``touched`` goes from 0 to 1); its state's counter drops, and
+    a ``free`` state whose counter reaches 0 joins the next frontier and is no longer free,
+    unless it is ``protected``.
+    """
     start, choice_of = graph.start, graph.choice
-    joining = []
+    joined = []
     for state in frontier.tolist():
         for entry in range(int(start[state]), int(start[state + 1])):
             choice = int(choice_of[entry])
-            if hit[choice]:
-                continue
-            hit[choice] = True
-            owner = int(choice_state[choice])
-            open_choices[owner] -= 1
-            if open_choices[owner] == 0 and candidate[owner] and not attractor[owner]:
-                attractor[owner] = True
-                joining.append(owner)
-    return np.array(joining, dtype=np.int64)
-
-
-def _drop_few(
-    frontier: np.ndarray,
-    graph: Incoming,
-    choice_state: np.ndarray,
-    outside: np.ndarray,
-    safe_choices: np.ndarray,
-    current: np.ndarray,
-    psi: np.ndarray,
-) -> np.ndarray:
-    """One layer of :func:`prob1e`'s drop propagation for a small frontier, entry by entry."""
-    start, choice_of = graph.start, graph.choice
-    dropped = []
-    for state in frontier.tolist():
-        for entry in range(int(start[state]), int(start[state + 1])):
-            choice = int(choice_of[entry])
-            outside[choice] += 1
-            if outside[choice] != 1:
+            touched[choice] += 1
+            if touched[choice] != 1:
                 continue
             owner = int(choice_state[choice])
-            safe_choices[owner] -= 1
-            if safe_choices[owner] == 0 and current[owner] and not psi[owner]:
-                current[owner] = False
-                dropped.append(owner)
-    return np.array(dropped, dtype=np.int64)
+            counters[owner] -= 1
+            if counters[owner] == 0 and free[owner] and not protected[owner]:
+                free[owner] = False
+                joined.append(owner)
+    return np.array(joined, dtype=np.int64)
 
 
 def distinct(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
