@@ -53,31 +53,40 @@ def build_mdp(environment: Environment) -> MDP:
 def road_map_mdp(road_map: RoadMap) -> MDP:
     """The MDP of region pairs; the road map must have passed ``validate_road_map``."""
     pairs = state_pairs(road_map)
-    index = {pair: k for k, pair in enumerate(pairs)}
     n = len(pairs)
+    # state of (current, next) by current region, then next: string keys hash once, tuples not
+    state_of: dict[str, dict[str, int]] = {}
+    for k, (first, second) in enumerate(pairs):
+        state_of.setdefault(first, {})[second] = k
+    region_controllers = {name: road_map.controllers_of(name) for name in road_map.regions}
     action_index: dict[str, int] = {}
     choices_per_state = np.zeros(n, dtype=np.int64)
     choice_action: list[int] = []
     choice_size: list[int] = []
     targets: list[int] = []
     counts: list[int] = []
+    trials = road_map.trials
     for k, pair in enumerate(pairs):
         current = pair[1]
-        controllers = road_map.controllers_of(current)
+        controllers = region_controllers[current]
         choices_per_state[k] = len(controllers)
+        next_state = state_of[current].__getitem__
+        by_controller = trials[pair]
         for controller in controllers:
-            outcomes = sorted(
-                (index[(current, region)], count)
-                for region, count in road_map.trials[pair][controller].items()
-                if count > 0
-            )
+            outcomes = by_controller[controller]
             choice_action.append(action_index.setdefault(controller, len(action_index)))
             choice_size.append(len(outcomes))
-            for target, count in outcomes:
-                targets.append(target)
-                counts.append(count)
-    numerator = np.asarray(counts, dtype=np.int64)
-    size = np.asarray(choice_size, dtype=np.int64)
+            targets.extend(map(next_state, outcomes))
+            counts.extend(outcomes.values())
+    # per choice: outcomes by target state, those never observed dropped
+    listed = np.asarray(choice_size, dtype=np.int64)
+    choice_of = np.repeat(np.arange(len(listed)), listed)
+    target = np.asarray(targets, dtype=np.int64)
+    order = np.lexsort((target, choice_of))
+    observed = np.asarray(counts, dtype=np.int64)[order]
+    seen = observed > 0
+    numerator, target = observed[seen], target[order][seen]
+    size = np.bincount(choice_of[order][seen], minlength=len(listed))
     transition_start = np.zeros(len(size) + 1, dtype=np.int64)
     np.cumsum(size, out=transition_start[1:])
     totals = np.add.reduceat(numerator, transition_start[:-1])
@@ -91,9 +100,9 @@ def road_map_mdp(road_map: RoadMap) -> MDP:
         choice_action=np.asarray(choice_action, dtype=np.int32),
         actions=tuple(action_index),
         transition_start=transition_start,
-        transition_target=np.asarray(targets, dtype=np.int64),
+        transition_target=target,
         transition_probability=probability,
-        initial_state=index[road_map.start],
+        initial_state=state_of[road_map.start[0]][road_map.start[1]],
         labels=_labels(road_map, pairs),
         state_names=[pair_name(pair) for pair in pairs],
         variables=(Variable(STATE_VARIABLE, 0, n - 1),),

@@ -90,6 +90,35 @@ def test_transitions_are_counts_over_trials_into_the_next_pair(
             assert floats == {t: float(p) for t, p in expected.items()}
 
 
+def test_outcomes_in_any_order_and_unobserved_ones() -> None:
+    """Outcomes listed against the state order, and one never observed (count 0), in RIDE."""
+    road_map = load_environment(str(MODELS / "ride.yaml"))
+    assert isinstance(road_map, RoadMap)
+    reference = build_mdp(road_map)
+    pair = ("R1", "I2")
+    trials = {key: dict(by_controller) for key, by_controller in road_map.trials.items()}
+    go_left = dict(reversed(list(trials[pair]["GoLeft"].items())))
+    dropped = next(iter(go_left))
+    go_left[dropped] = 0
+    trials[pair] = {**trials[pair], "GoLeft": go_left}
+    mdp = build_mdp(road_map.with_trials(trials))
+    index = {name: k for k, name in enumerate(RIDE_STATES)}
+    state = index["R1-I2"]
+    total = sum(go_left.values())
+    expected = {
+        index[f"I2-{region}"]: Fraction(count, total)
+        for region, count in go_left.items()
+        if count > 0
+    }
+    (choice,) = [c for c in mdp.choices_of(state) if mdp.action_of(c) == "GoLeft"]
+    assert exact(mdp, choice) == expected and index[f"I2-{dropped}"] not in expected
+    start, stop = mdp.transition_start[choice], mdp.transition_start[choice + 1]
+    assert list(mdp.transition_target[start:stop]) == sorted(expected)
+    for other in range(mdp.n_choices):
+        if other != choice:
+            assert exact(mdp, other) == exact(reference, other)
+
+
 def test_the_papers_example_transitions(ride_mdp: MDP) -> None:
     index = {name: k for k, name in enumerate(RIDE_STATES)}
     r1_i2 = index["R1-I2"]
