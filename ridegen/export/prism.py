@@ -68,18 +68,31 @@ def probability_terms(mdp: MDP) -> list[str]:
     return [f"{p}:({VARIABLE}'={t})" for p, t in zip(fraction_texts(mdp), targets, strict=True)]
 
 
+ROWS_PER_BLOCK = 4096
+"""Lines handed to the template at once (one template step per line is 4 million at 10^6 states)."""
+
+
 def command_rows(mdp: MDP) -> Iterator[str]:
-    """Per state a blank line, its ``// state`` comment, then one command per choice."""
+    """Per state a blank line, its ``// state`` comment, then one command per choice.
+
+    The lines come in blocks joined by line breaks; the template ends each block with one.
+    """
     terms = probability_terms(mdp)
     starts = mdp.transition_start.tolist()
     choice_start = mdp.choice_start.tolist()
     actions = [mdp.actions[a] for a in mdp.choice_action.tolist()]
+    lines: list[str] = []
     for state in range(mdp.n_states):
-        yield ""
-        yield f"  // state {state}: {mdp.state_name(state)}"
+        lines.append("")
+        lines.append(f"  // state {state}: {mdp.state_name(state)}")
         for c in range(choice_start[state], choice_start[state + 1]):
             distribution = " + ".join(terms[starts[c] : starts[c + 1]])
-            yield f"  [{actions[c]}] {VARIABLE}={state} -> {distribution};"
+            lines.append(f"  [{actions[c]}] {VARIABLE}={state} -> {distribution};")
+        if len(lines) >= ROWS_PER_BLOCK:
+            yield "\n".join(lines)
+            lines.clear()
+    if lines:
+        yield "\n".join(lines)
 
 
 def state_set_expression(members: np.ndarray) -> str:
