@@ -8,6 +8,7 @@ error).
 from __future__ import annotations
 
 import random
+import re
 
 import numpy as np
 import pytest
@@ -17,8 +18,9 @@ from hypothesis import strategies as st
 
 from ridegen.errors import RidegenError, SourceText
 from ridegen.export.prism import render_prism
-from ridegen.mdp import MDP
+from ridegen.mdp import MDP, Variable
 from ridegen.prism import load_model
+from ridegen.prism.explore import state_names_from_comments
 from ridegen.prism.flat import read_flat
 from ridegen.regions import build_mdp
 from ridegen.synthetic import grid_road_map, synthetic_road_map
@@ -197,3 +199,54 @@ def test_random_line_shuffles_of_an_export() -> None:
         rng.shuffle(body)
         text = "\n".join(lines[:start] + body + lines[end:]) + "\n"
         assert assert_equivalent(text)
+
+
+def names_one_by_one(text: str, var: Variable, values: np.ndarray) -> list[str] | None:
+    """state_names_from_comments as it was, a match at a time: the specification."""
+    names: dict[int, str] = {}
+    for match in re.finditer(
+        r"^[ \t]*//[ \t]*state[ \t]+(\d+)[ \t]*:[ \t]*(\S(?:.*\S)?)[ \t]*$", text, re.M
+    ):
+        value = int(match.group(1))
+        if var.low <= value <= var.high and value not in names:
+            names[value] = match.group(2)
+    if not names:
+        return None
+    return [names.get(int(x), f"({var.name}={var.show(int(x))})") for x in values[:, 0]]
+
+
+@st.composite
+def comment_lines(draw: st.DrawFn) -> str:
+    """``// state N: NAME`` comments, some of them odd, and other lines, with any line ends."""
+    lines = []
+    for _ in range(draw(st.integers(0, 10))):
+        odd = draw(st.integers(0, 3)) == 0
+        blank = st.sampled_from(["", " ", "\t", "\xa0", "\x0b"] if odd else ["", " ", "\t"])
+        value = str(draw(st.integers(-1, 7)))
+        parts = [
+            draw(blank),
+            draw(st.sampled_from(["/", "[a] s=1 -> (s'=0); //"])) if odd else "//",
+            draw(blank),
+            "State" if odd and draw(st.booleans()) else "state",
+            draw(st.sampled_from(["", " "])) if odd else draw(st.sampled_from([" ", "\t"])),
+            draw(st.sampled_from(["07", "\u0663", "9" * 20, value])) if odd else value,
+            draw(blank),
+            ";" if odd and draw(st.booleans()) else ":",
+            draw(blank),
+            draw(st.sampled_from(["a", "a-b", "x y", "", "q 1 "])),
+            draw(blank),
+        ]
+        lines.append("".join(parts))
+        lines.append(draw(st.sampled_from(["\n", "\n", "\r\n", "\r", "\n\n"])))
+    return "".join(lines)
+
+
+@settings(max_examples=300, deadline=None)
+@given(comment_lines(), st.integers(-2, 2))
+def test_state_names_as_one_match_at_a_time(text: str, low: int) -> None:
+    """First line, repeats, values out of range, other digits, other line ends."""
+    var = Variable("s", low, low + 4)
+    values = np.arange(low, low + 5, dtype=np.int64).reshape(-1, 1)
+    assert state_names_from_comments(text, var, values) == names_one_by_one(text, var, values)
+    some = values[[0, 2, 3]]
+    assert state_names_from_comments(text, var, some) == names_one_by_one(text, var, some)

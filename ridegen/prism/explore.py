@@ -47,6 +47,9 @@ SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not 
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
 _EXACT_MEMO_LIMIT = 100_000
 _STATE_NAME = re.compile(r"^[ \t]*//[ \t]*state[ \t]+(\d+)[ \t]*:[ \t]*(\S(?:.*\S)?)[ \t]*$", re.M)
+# The same comment after a line end: a literal first character lets re skip ahead quickly, where
+# "^" is tried at every position.
+_STATE_NAME_AFTER_NEWLINE = re.compile("\n" + _STATE_NAME.pattern.removeprefix("^"), re.M)
 
 Rewards = dict[str, tuple[np.ndarray, np.ndarray]]
 RewardItems = dict[str, list[tuple[str | None, ex.Vectorized, ex.Vectorized, ast.RewardItem]]]
@@ -966,15 +969,26 @@ class _Explorer:
 
 
 def state_names_from_comments(text: str, var: Variable, values: np.ndarray) -> list[str] | None:
-    """Names from ridegen's ``// state N: NAME`` comments, for a one-variable model."""
-    names: dict[int, str] = {}
-    for match in _STATE_NAME.finditer(text):
-        value = int(match.group(1))
-        if var.low <= value <= var.high and value not in names:
-            names[value] = match.group(2)
+    """Names from ridegen's ``// state N: NAME`` comments, for a one-variable model.
+
+    The first comment for a value in the variable's range names it. Whole-list operations, as
+    a 10^6-state export has as many comments.
+    """
+    found = _STATE_NAME_AFTER_NEWLINE.findall(text)
+    first = _STATE_NAME.match(text)
+    if first is not None:
+        found.insert(0, first.groups())
+    keys = list(map(int, [digits for digits, _ in found]))
+    # Built backwards, so that the first comment for a value is written last and stays.
+    names = dict(zip(reversed(keys), [name for _, name in reversed(found)], strict=True))
+    if names and (min(names) < var.low or max(names) > var.high):
+        names = {value: name for value, name in names.items() if var.low <= value <= var.high}
     if not names:
         return None
-    return [names.get(int(x), f"({var.name}={var.show(int(x))})") for x in values[:, 0]]
+    column = values[:, 0].tolist()
+    for x in set(column).difference(names):
+        names[x] = f"({var.name}={var.show(int(x))})"
+    return list(map(names.__getitem__, column))
 
 
 def _check_constant_distribution(
