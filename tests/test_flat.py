@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import random
 import re
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -250,3 +251,90 @@ def test_state_names_as_one_match_at_a_time(text: str, low: int) -> None:
     assert state_names_from_comments(text, var, values) == names_one_by_one(text, var, values)
     some = values[[0, 2, 3]]
     assert state_names_from_comments(text, var, some) == names_one_by_one(text, var, some)
+
+
+@pytest.fixture(scope="module")
+def grid_export() -> str:
+    """Hundreds of commands: an edit can fall at the start, in the middle or at the end."""
+    return export_text(build_mdp(synthetic_road_map(grid_road_map(5, 4), seed=54)))
+
+
+def _first_term(line: str) -> str:
+    return line[line.index("->") + 3 : line.index(" + ")]
+
+
+LINE_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
+    # name: (the fast path must refuse it, the edit of one command line with two updates or more)
+    "semicolon between updates": (True, lambda line: line.replace(" + ", " ; ", 1)),
+    "semicolon in the last update": (True, lambda line: line.replace(");", ";);")),
+    "stray character": (True, lambda line: line.replace(":", ":#", 1)),
+    "exponent with a plus": (True, lambda line: line.replace(_first_term(line), "1e+0:(s'=0)")),
+    "update without probability": (True, lambda line: line.replace(" + ", " + (s'=0) + ", 1)),
+    "empty update": (True, lambda line: line.replace(" + ", " + + ", 1)),
+    "comment before the semicolon": (True, lambda line: line[:-1] + " //;"),
+    "unparseable end": (True, lambda line: line[:-2] + "x);"),
+    "text after the semicolon": (True, lambda line: line + " x"),
+    "other variable assigned": (True, lambda line: line.replace("(s'", "(t'", 1)),
+    "other variable in the guard": (True, lambda line: line.replace("] s=", "] t=", 1)),
+    "keyword action": (True, lambda line: re.sub(r"\[\w*\]", "[endmodule]", line)),
+    "split over two lines": (True, lambda line: line.replace("-> ", "->\n", 1)),
+    "negative target": (True, lambda line: line.replace("(s'=", "(s'=-", 1)),
+    "spaces and tabs": (False, lambda line: line.replace(" + ", "\t+", 1).replace(":(", " : ( ")),
+    "no spaces": (False, lambda line: line.replace(" + ", "+").replace(" -> ", "->")),
+    "comment after the command": (False, lambda line: line + " // a; b -> 1:(s'=0);"),
+    "empty and comment lines around": (False, lambda line: f"\n \t\n// x\n{line}\n  // y;\n"),
+}
+
+
+@pytest.mark.parametrize("where", ["first", "middle", "last"])
+@pytest.mark.parametrize("edit", list(LINE_EDITS))
+def test_one_command_line_edited(grid_export: str, where: str, edit: str) -> None:
+    """One odd line among many must be noticed wherever it is, and an odd but valid one read."""
+    lines = grid_export.split("\n")
+    commands = [k for k, line in enumerate(lines) if " + " in line]
+    k = {"first": commands[0], "middle": commands[len(commands) // 2], "last": commands[-1]}[where]
+    refused, change = LINE_EDITS[edit]
+    lines[k] = change(lines[k])
+    text = "\n".join(lines)
+    if refused:
+        fast, _ = both_ways(text)
+        assert fast is None
+    else:
+        assert assert_equivalent(text)
+
+
+TEXT_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
+    "a command after endmodule": (
+        True,
+        lambda t: t.replace("endmodule", "endmodule\n[a] s=0 -> (s'=1);"),
+    ),
+    "a statement before the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 0:", "\n  t : [0..1];\n\n  // state 0:"),
+    ),
+    "endmodule before the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 0:", "\nendmodule\n// state 0:"),
+    ),
+    "no endmodule": (True, lambda t: t[: t.index("endmodule")]),
+    "a label among the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 1:", '\nlabel "a" = s=1;\n// state 1:'),
+    ),
+    "ends after the last command": (True, lambda t: t[: t.index("\nendmodule")]),
+    "CRLF line ends": (False, lambda t: t.replace("\n", "\r\n")),
+    "CR line ends": (False, lambda t: t.replace("\n", "\r")),
+    "no line end at the end": (False, lambda t: t.rstrip("\n")),
+    "commands in one block": (False, lambda t: t.replace("\n\n  // state", "\n  // state")),
+}
+
+
+@pytest.mark.parametrize("edit", list(TEXT_EDITS))
+def test_text_edited(grid_export: str, edit: str) -> None:
+    refused, change = TEXT_EDITS[edit]
+    text = change(grid_export)
+    if refused:
+        fast, _ = both_ways(text)
+        assert fast is None
+    else:
+        assert assert_equivalent(text)

@@ -23,6 +23,7 @@ the general path then builds the model or reports the error in its own words.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from fractions import Fraction
 
 import numpy as np
@@ -37,21 +38,36 @@ from ridegen.prism.parser import keywords
 
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _INT = r"(?:0|[1-9][0-9]*)"
-_NUMBER = r"(?:[0-9]+/[1-9][0-9]*|[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
+# No "+" in an exponent: "+" always separates updates.
+_NUMBER = r"(?:[0-9]+/[1-9][0-9]*|[0-9]*\.?[0-9]+(?:[eE]-?[0-9]+)?)"
+# \s of a statement, which holds no line end; in the whole text it keeps to one line.
+_W = r"[^\S\n]"
 
 _MODEL_TYPE = re.compile(r"mdp|nondeterministic")
 _MODULE = re.compile(rf"module\s+({_IDENT})")
 _VARIABLE = re.compile(
     rf"({_IDENT})\s*:\s*\[\s*(-?{_INT})\s*\.\.\s*(-?{_INT})\s*\](?:\s+init\s+(-?{_INT}))?\s*;"
 )
-_COMMAND = re.compile(rf"\[\s*({_IDENT})?\s*\]\s*({_IDENT})\s*=\s*(-?{_INT})\s*->\s*(.*?)\s*;")
+# An update list is checked here, with the command: one update without a probability, or any
+# number with one, each assigning the guard's variable.
+_BARE_UPDATE = rf"{_W}*\({_W}*(?P=variable)'{_W}*={_W}*-?{_INT}{_W}*\){_W}*"
+_UPDATE = rf"{_W}*{_NUMBER}{_W}*:{_BARE_UPDATE}"
+_COMMAND_TEXT = (
+    rf"\[{_W}*({_IDENT})?{_W}*\]{_W}*(?P<variable>{_IDENT}){_W}*={_W}*(-?{_INT}){_W}*->{_W}*"
+    rf"({_UPDATE}(?:\+{_UPDATE})*|{_BARE_UPDATE}){_W}*;"
+)
+_COMMAND = re.compile(_COMMAND_TEXT)
+# A command's line in the whole text, from the line end before it (a literal first character:
+# re then skips ahead quickly), read by re.split: strings, not a match object per line.
+_COMMAND_LINE = re.compile(rf"\n{_W}*{_COMMAND_TEXT}{_W}*(?://[^\n]*)?$", re.M)
+_GROUPS = 1 + _COMMAND_LINE.groups
+# A line, after the line end before it, that is neither empty nor a comment.
+_STATEMENT_LINE = re.compile(rf"\n(?!{_W}*(?://|\n|\Z))")
 _LABEL = re.compile(rf'label\s+"({_IDENT})"\s*=\s*(.*?)\s*;')
 _RANGE_ATOM = re.compile(
     rf"\(\s*({_IDENT})\s*>=\s*(-?{_INT})\s*&\s*({_IDENT})\s*<=\s*(-?{_INT})\s*\)"
 )
 _EQUAL_ATOM = re.compile(rf"({_IDENT})\s*=\s*(-?{_INT})")
-
-_LINE_END = re.compile(r"\r\n|\r|\n")
 
 MAX_RANGE = 1 << 40
 """Variable ranges beyond this go to the general path (and its --max-states check)."""
@@ -92,28 +108,27 @@ class FlatModel:
         self.initial = 0
         self.actions: dict[str, int] = {}
         self.labels: dict[str, str] = {}
-        self.command_state: list[int] = []
+        self.command_state: list[str] = []  # the guard's value, as written
         self.command_action: list[int] = []
-        self.command_updates: list[str] = []
+        self.command_updates: list[str] = []  # each in _COMMAND's update-list form
 
     # text -> commands ---------------------------------------------------------------------
 
     def parse(self) -> FlatModel:
-        lines = iter(self._statements())
-        self._expect(_MODEL_TYPE, next(lines, ""))
-        module = self._expect(_MODULE, next(lines, "")).group(1)
-        declaration = self._expect(_VARIABLE, next(lines, ""))
-        name, low, high, init = declaration.groups()
-        low_value, high_value = int(low), int(high)
-        self.initial = int(init) if init is not None else low_value
-        if (
-            not low_value <= self.initial <= high_value
-            or high_value - low_value > MAX_RANGE
-            or {module, name} & keywords()
-            or module == name
-        ):
-            raise _NotFlat
-        self.variable = Variable(name, low_value, high_value)
+        text = self.source.text
+        if "\r" in text:
+            text = text.replace("\r\n", "\n").replace("\r", "\n")  # PRISM's line ends
+        pieces = _COMMAND_LINE.split(text)
+        between = pieces[::_GROUPS]  # the lines around the command lines
+        lines = iter(_statements(between[0]))
+        self._declarations(lines)
+        if len(pieces) > 1:
+            if _STATEMENT_LINE.search("".join(between[1:-1])):
+                raise _NotFlat  # a statement among the commands that is not one
+            for line in lines:
+                self._command(line)
+            self._command_lines(pieces)
+            lines = iter(_statements(between[-1]))
         for line in lines:
             if line == "endmodule":
                 break
@@ -128,16 +143,22 @@ class FlatModel:
             self.labels[label] = match.group(2)
         return self
 
-    def _statements(self) -> list[str]:
-        """Non-empty lines without comments; each must be one whole statement."""
-        statements = []
-        # Lines end where PRISM's lexer ends a comment (\n, \r), not at every character
-        # str.splitlines knows.
-        for raw in _LINE_END.split(self.source.text):
-            line = raw.split("//", 1)[0].strip()
-            if line:
-                statements.append(line)
-        return statements
+    def _declarations(self, lines: Iterator[str]) -> None:
+        """The model type, the module and its variable."""
+        self._expect(_MODEL_TYPE, next(lines, ""))
+        module = self._expect(_MODULE, next(lines, "")).group(1)
+        declaration = self._expect(_VARIABLE, next(lines, ""))
+        name, low, high, init = declaration.groups()
+        low_value, high_value = int(low), int(high)
+        self.initial = int(init) if init is not None else low_value
+        if (
+            not low_value <= self.initial <= high_value
+            or high_value - low_value > MAX_RANGE
+            or {module, name} & keywords()
+            or module == name
+        ):
+            raise _NotFlat
+        self.variable = Variable(name, low_value, high_value)
 
     @staticmethod
     def _expect(pattern: re.Pattern[str], line: str) -> re.Match[str]:
@@ -152,12 +173,28 @@ class FlatModel:
         assert self.variable is not None
         if variable != self.variable.name:
             raise _NotFlat
-        action = action or ""
-        if action in keywords() or action == self.variable.name:
-            raise _NotFlat
-        self.command_state.append(int(value))
-        self.command_action.append(self.actions.setdefault(action, len(self.actions)))
+        self.command_state.append(value)
+        self.command_action.append(self._action(action))
         self.command_updates.append(updates)
+
+    def _command_lines(self, pieces: list[str]) -> None:
+        """The commands _COMMAND_LINE split off, a field at a time."""
+        assert self.variable is not None
+        if set(pieces[2::_GROUPS]) != {self.variable.name}:
+            raise _NotFlat
+        actions = pieces[1::_GROUPS]
+        index = {action: self._action(action) for action in dict.fromkeys(actions)}
+        self.command_action.extend(map(index.__getitem__, actions))
+        self.command_state.extend(pieces[3::_GROUPS])
+        self.command_updates.extend(pieces[4::_GROUPS])
+
+    def _action(self, action: str | None) -> int:
+        """The action's number, in order of first appearance."""
+        assert self.variable is not None
+        name = action or ""
+        if name in keywords() or name == self.variable.name:
+            raise _NotFlat
+        return self.actions.setdefault(name, len(self.actions))
 
     # commands -> arrays -----------------------------------------------------------------------
 
@@ -333,6 +370,16 @@ def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
             pair = cache[text] = (value.numerator, value.denominator)
         numerator[k], denominator[k] = pair
     return numerator, denominator
+
+
+def _statements(text: str) -> list[str]:
+    """Non-empty lines without comments; each must be one whole statement."""
+    statements = []
+    for raw in text.split("\n"):
+        line = raw.split("//", 1)[0].strip()
+        if line:
+            statements.append(line)
+    return statements
 
 
 def _fits_int32(variable: Variable) -> bool:
