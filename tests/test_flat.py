@@ -144,6 +144,10 @@ def flat_models(draw: st.DrawFn) -> str:
 @settings(max_examples=300, deadline=None)
 @given(flat_models())
 def test_random_flat_models(text: str) -> None:
+    """Read by the fast path unless lark warns (of a deadlock)."""
+    fast, general = both_ways(text)
+    if fast is None:
+        assert isinstance(general, RidegenError) or general.warnings  # type: ignore[attr-defined]
     assert_equivalent(text)
 
 
@@ -274,8 +278,11 @@ LINE_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
     "comment before the semicolon": (True, lambda line: line[:-1] + " //;"),
     "unparseable end": (True, lambda line: line[:-2] + "x);"),
     "text after the semicolon": (True, lambda line: line + " x"),
+    "a slash after the semicolon": (True, lambda line: line + " / x"),
+    "a statement on the next line": (True, lambda line: line + "\n  x;"),
     "other variable assigned": (True, lambda line: line.replace("(s'", "(t'", 1)),
     "other variable in the guard": (True, lambda line: line.replace("] s=", "] t=", 1)),
+    "other variable throughout": (True, lambda line: line.replace("s=", "t=").replace("s'", "t'")),
     "keyword action": (True, lambda line: re.sub(r"\[\w*\]", "[endmodule]", line)),
     "split over two lines": (True, lambda line: line.replace("-> ", "->\n", 1)),
     "negative target": (True, lambda line: line.replace("(s'=", "(s'=-", 1)),

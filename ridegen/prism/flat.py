@@ -25,6 +25,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator
 from fractions import Fraction
+from itertools import repeat
 
 import numpy as np
 import scipy.sparse as sp
@@ -61,6 +62,7 @@ _COMMAND = re.compile(_COMMAND_TEXT)
 # re then skips ahead quickly), read by re.split: strings, not a match object per line.
 _COMMAND_LINE = re.compile(rf"\n{_W}*{_COMMAND_TEXT}{_W}*(?://[^\n]*)?$", re.M)
 _GROUPS = 1 + _COMMAND_LINE.groups
+_PUNCTUATION = str.maketrans(":()=+", "     ")
 # A line, after the line end before it, that is neither empty nor a comment.
 _STATEMENT_LINE = re.compile(rf"\n(?!{_W}*(?://|\n|\Z))")
 _LABEL = re.compile(rf'label\s+"({_IDENT})"\s*=\s*(.*?)\s*;')
@@ -199,30 +201,26 @@ class FlatModel:
     # commands -> arrays -----------------------------------------------------------------------
 
     def _updates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per update: its command, target value, exact numerator and denominator."""
+        """Per update: its command, target value, exact numerator and denominator.
+
+        parse checked every update list, so splitting the joined lists at their punctuation
+        leaves a probability and a target per update: whole-text string operations, where a
+        match per update took seconds at 10^6 states.
+        """
         assert self.variable is not None
-        v = re.escape(self.variable.name)
-        term = re.compile(rf"\s*(?:({_NUMBER})\s*:\s*)?\(\s*{v}'\s*=\s*(-?{_INT})\s*\)\s*")
-        counts = np.empty(len(self.command_updates), dtype=np.int64)
-        numbers: list[str] = []
-        targets: list[int] = []
-        for k, text in enumerate(self.command_updates):
-            parts = text.split("+")
-            counts[k] = len(parts)
-            for part in parts:
-                found = term.fullmatch(part)
-                if found is None:
-                    raise _NotFlat
-                number, target = found.groups()
-                if number is None:
-                    if len(parts) != 1:
-                        raise _NotFlat
-                    number = "1"
-                numbers.append(number)
-                targets.append(int(target))
-        numerator, denominator = _fractions(numbers)
+        updates = self.command_updates
+        counts = 1 + np.fromiter(
+            map(str.count, updates, repeat("+")), dtype=np.int64, count=len(updates)
+        )
+        text = "\n".join(updates)
+        if text.count(":") != counts.sum():  # an update without a probability: one
+            text = "\n".join(u if ":" in u else "1:" + u for u in updates)
+        tokens = text.replace(f"{self.variable.name}'", " ").translate(_PUNCTUATION).split()
+        assert len(tokens) == 2 * counts.sum()
+        numerator, denominator = _fractions(tokens[0::2])
+        target = np.array(tokens[1::2], dtype=np.int64)
         command = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-        return command, np.asarray(targets, dtype=np.int64), numerator, denominator
+        return command, target, numerator, denominator
 
     def build(self, max_states: int) -> Model:
         variable, initial = self.variable, self.initial
@@ -356,20 +354,20 @@ class FlatModel:
 
 
 def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Exact reduced numerators and denominators of ``431/500``, ``1`` and ``0.25``."""
-    numerator = np.empty(len(numbers), dtype=np.int64)
-    denominator = np.empty(len(numbers), dtype=np.int64)
-    cache: dict[str, tuple[int, int]] = {}
+    """Exact reduced numerators and denominators of ``431/500``, ``1`` and ``0.25``.
+
+    A model has few distinct probabilities: each is read once, then indexed.
+    """
+    index = {text: k for k, text in enumerate(dict.fromkeys(numbers))}
     limit = 1 << 53  # numerator / denominator in floats is then correctly rounded
-    for k, text in enumerate(numbers):
-        pair = cache.get(text)
-        if pair is None:
-            value = Fraction(text)
-            if not 0 < value <= 1 or value.denominator > limit:
-                raise _NotFlat
-            pair = cache[text] = (value.numerator, value.denominator)
-        numerator[k], denominator[k] = pair
-    return numerator, denominator
+    pairs = np.empty((len(index), 2), dtype=np.int64)
+    for k, text in enumerate(index):
+        value = Fraction(text)
+        if not 0 < value <= 1 or value.denominator > limit:
+            raise _NotFlat
+        pairs[k] = value.numerator, value.denominator
+    codes = np.fromiter(map(index.__getitem__, numbers), dtype=np.intp, count=len(numbers))
+    return pairs[codes, 0], pairs[codes, 1]
 
 
 def _statements(text: str) -> list[str]:
