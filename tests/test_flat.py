@@ -345,3 +345,13 @@ def test_text_edited(grid_export: str, edit: str) -> None:
         assert fast is None
     else:
         assert assert_equivalent(text)
+
+
+@pytest.mark.parametrize("name", ["se", "e", "s2", "x_1"])
+def test_variable_names_and_exponents(name: str) -> None:
+    """The variable's letters may be those of an exponent, or it may hold digits."""
+    text = re.sub(r"\bs\b", name, (MODELS / "ride.nm").read_text())
+    first = f"17/20:({name}'=21) + 39/500:({name}'=22) + 9/125:({name}'=23)"
+    assert first in text
+    text = text.replace(first, f"8.5e-1:({name}'=21) + 7.8E-2:({name}'=22) + 72e-3:({name}'=23)")
+    assert assert_equivalent(text)

@@ -63,6 +63,7 @@ _COMMAND = re.compile(_COMMAND_TEXT)
 _COMMAND_LINE = re.compile(rf"\n{_W}*{_COMMAND_TEXT}{_W}*(?://[^\n]*)?$", re.M)
 _GROUPS = 1 + _COMMAND_LINE.groups
 _PUNCTUATION = str.maketrans(":()=+", "     ")
+_BLOCK = 1 << 16  # commands whose update lists _updates splits at once
 # A line, after the line end before it, that is neither empty nor a comment.
 _STATEMENT_LINE = re.compile(rf"\n(?!{_W}*(?://|\n|\Z))")
 _LABEL = re.compile(rf'label\s+"({_IDENT})"\s*=\s*(.*?)\s*;')
@@ -99,6 +100,14 @@ def build_flat(flat: FlatModel, max_states: int) -> Model | None:
         return flat.build(max_states)
     except _NotFlat:
         return None
+
+
+class _Numbering(dict[str, int]):
+    """Numbers 0, 1, 2, ... for keys in the order they are first looked up."""
+
+    def __missing__(self, key: str) -> int:
+        self[key] = len(self)
+        return len(self) - 1
 
 
 class FlatModel:
@@ -201,45 +210,68 @@ class FlatModel:
     # commands -> arrays -----------------------------------------------------------------------
 
     def _updates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per update: its command, target value, exact numerator and denominator.
+        """Per command its number of updates; per update its target value, exact numerator
+        and denominator.
 
         parse checked every update list, so splitting the joined lists at their punctuation
-        leaves a probability and a target per update: whole-text string operations, where a
-        match per update took seconds at 10^6 states.
+        leaves a probability and a target per update: string operations on many commands at
+        once, where a match per update took seconds at 10^6 states. A block of commands at a
+        time, so that the strings made stay few and reuse the memory of the last block's.
         """
         assert self.variable is not None
+        name = self.variable.name
+        # If its letters are in no probability or target, dropping them drops just its name.
+        drop_name = set(name).isdisjoint("0123456789eE")
+        table = str.maketrans(":()=+'", "      ", name) if drop_name else _PUNCTUATION
         updates = self.command_updates
         counts = 1 + np.fromiter(
             map(str.count, updates, repeat("+")), dtype=np.int64, count=len(updates)
         )
-        text = "\n".join(updates)
-        if text.count(":") != counts.sum():  # an update without a probability: one
-            text = "\n".join(u if ":" in u else "1:" + u for u in updates)
-        tokens = text.replace(f"{self.variable.name}'", " ").translate(_PUNCTUATION).split()
-        assert len(tokens) == 2 * counts.sum()
-        numerator, denominator = _fractions(tokens[0::2])
-        target = np.array(tokens[1::2], dtype=np.int64)
-        command = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-        return command, target, numerator, denominator
+        total = int(counts.sum())
+        target = np.empty(total, dtype=np.int64)
+        number = np.empty(total, dtype=np.intp)
+        index = _Numbering()
+        too_big: OverflowError | None = None
+        done = 0
+        for first in range(0, len(updates), _BLOCK):
+            block = updates[first : first + _BLOCK]
+            text = "\n".join(block)
+            if text.count(":") != counts[first : first + _BLOCK].sum():
+                text = "\n".join(u if ":" in u else "1:" + u for u in block)  # probability one
+            if not drop_name:
+                text = text.replace(f"{name}'", " ")
+            tokens = text.translate(table).split()
+            probabilities = tokens[0::2]
+            end = done + len(probabilities)
+            number[done:end] = list(map(index.__getitem__, probabilities))
+            try:
+                target[done:end] = np.array(tokens[1::2], dtype=np.int64)
+            except OverflowError as error:
+                too_big = too_big or error
+            done = end
+        assert done == total
+        numerator, denominator = _fractions(list(index))
+        if too_big is not None:
+            raise too_big  # after every probability is checked, as when all were read at once
+        return counts, target, numerator[number], denominator[number]
 
     def build(self, max_states: int) -> Model:
         variable, initial = self.variable, self.initial
         assert variable is not None
         if not self.command_state:
             raise _NotFlat
-        command, target_value, numerator, denominator = self._updates()
+        counts, target_value, numerator, denominator = self._updates()
         source_value = np.asarray(self.command_state, dtype=np.int64)
         if target_value.min() < variable.low or target_value.max() > variable.high:
             raise _NotFlat
         # Reachable states from the initial one, numbered by value (PRISM's order).
-        values = np.unique(np.concatenate([source_value, target_value, [initial]]))
-        source = np.searchsorted(values, source_value)
-        target = np.searchsorted(values, target_value)
+        values, (source, target, [start]) = _distinct(
+            source_value, target_value, np.array([initial], dtype=np.int64)
+        )
         graph = sp.csr_array(
-            (np.ones(len(target), dtype=np.int8), (source[command], target)),
+            (np.ones(len(target), dtype=np.int8), (np.repeat(source, counts), target)),
             shape=(len(values), len(values)),
         )
-        start = int(np.searchsorted(values, initial))
         order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
         if len(order) > max_states:
             raise _NotFlat
@@ -252,30 +284,40 @@ class FlatModel:
         action_names = sorted(self.actions, key=lambda a: (a != "", self.actions[a]))
         rank = np.empty(len(self.actions), dtype=np.int64)
         rank[[self.actions[a] for a in action_names]] = np.arange(len(action_names))
-        command_rank = rank[np.asarray(self.command_action, dtype=np.int64)]
+        command_action = np.asarray(self.command_action, dtype=np.int64)
+        command_rank = rank[command_action]
         live = np.flatnonzero(reachable[source])
-        live = live[np.lexsort((live, command_rank[live], source[live]))]
+        in_file_order = len(live) == len(source_value)
+        if not _in_order(source[live], command_rank[live]):
+            live = live[np.lexsort((live, command_rank[live], source[live]))]
+            in_file_order = False
         state_of_choice = number[source[live]]
         choices_per_state = np.bincount(state_of_choice, minlength=n)
         if np.any(choices_per_state == 0):
             raise _NotFlat  # deadlocks: the general path fixes and reports them
         update_start = np.zeros(len(source_value) + 1, dtype=np.int64)
-        np.cumsum(np.bincount(command, minlength=len(source_value)), out=update_start[1:])
-        lengths = update_start[live + 1] - update_start[live]
+        np.cumsum(counts, out=update_start[1:])
+        lengths = counts[live]
         transition_start = np.zeros(len(live) + 1, dtype=np.int64)
         np.cumsum(lengths, out=transition_start[1:])
-        gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
-            int(transition_start[-1])
-        )
         choice_of = np.repeat(np.arange(len(live)), lengths)
-        targets = number[target[gather]]
-        order = np.lexsort((targets, choice_of))
-        targets, gather = targets[order], gather[order]
-        same = (choice_of[1:] == choice_of[:-1]) & (targets[1:] == targets[:-1])
-        if np.any(same):
-            raise _NotFlat  # repeated targets are merged by the general path
-        num, den = numerator[gather], denominator[gather]
-        used = sorted({int(self.command_action[c]) for c in live.tolist()}, key=lambda a: rank[a])
+        gather: np.ndarray | None = None  # where each transition's update is; None: in place
+        if not in_file_order:
+            gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
+                int(transition_start[-1])
+            )
+        targets = number[target if gather is None else target[gather]]
+        if not _in_order(choice_of, targets, strictly=True):
+            order = np.lexsort((targets, choice_of))
+            targets, gather = targets[order], order if gather is None else gather[order]
+            same = (choice_of[1:] == choice_of[:-1]) & (targets[1:] == targets[:-1])
+            if np.any(same):
+                raise _NotFlat  # repeated targets are merged by the general path
+        num, den = numerator, denominator
+        if gather is not None:
+            num, den = num[gather], den[gather]
+        used_actions = np.bincount(command_action[live], minlength=len(self.actions))
+        used = sorted(np.flatnonzero(used_actions).tolist(), key=lambda a: rank[a])
         remap = np.zeros(len(self.actions), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
         names_by_index = {index: name for name, index in self.actions.items()}
@@ -284,7 +326,7 @@ class FlatModel:
         state_values = values[reachable].reshape(-1, 1)
         mdp = MDP(
             choice_start=choice_start,
-            choice_action=remap[np.asarray(self.command_action, dtype=np.int64)[live]],
+            choice_action=remap[command_action[live]],
             actions=tuple(names_by_index[a] for a in used),
             transition_start=transition_start,
             transition_target=targets.astype(np.int64),
@@ -354,20 +396,41 @@ class FlatModel:
 
 
 def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Exact reduced numerators and denominators of ``431/500``, ``1`` and ``0.25``.
-
-    A model has few distinct probabilities: each is read once, then indexed.
-    """
-    index = {text: k for k, text in enumerate(dict.fromkeys(numbers))}
+    """Exact reduced numerators and denominators of ``431/500``, ``1`` and ``0.25``."""
     limit = 1 << 53  # numerator / denominator in floats is then correctly rounded
-    pairs = np.empty((len(index), 2), dtype=np.int64)
-    for k, text in enumerate(index):
+    pairs = np.empty((len(numbers), 2), dtype=np.int64)
+    for k, text in enumerate(numbers):
         value = Fraction(text)
         if not 0 < value <= 1 or value.denominator > limit:
             raise _NotFlat
         pairs[k] = value.numerator, value.denominator
-    codes = np.fromiter(map(index.__getitem__, numbers), dtype=np.intp, count=len(numbers))
-    return pairs[codes, 0], pairs[codes, 1]
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _distinct(*arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The sorted distinct values of the arrays, and where each entry is among them.
+
+    Values within a few times their count of each other are marked in a table (linear time);
+    sparse ones are sorted.
+    """
+    every = np.concatenate(arrays)
+    low, high = int(every.min()), int(every.max())
+    if high - low >= 4 * len(every) + 1024:
+        values = np.unique(every)
+        return values, [np.searchsorted(values, a) for a in arrays]
+    present = np.zeros(high - low + 1, dtype=bool)
+    present[every - low] = True
+    position = np.cumsum(present) - 1
+    return np.flatnonzero(present) + low, [position[a - low] for a in arrays]
+
+
+def _in_order(major: np.ndarray, minor: np.ndarray, strictly: bool = False) -> bool:
+    """Whether the (major, minor) pairs already ascend, so that a stable sort would not move
+    them: exports list states, actions and targets in order, and sorting millions costs."""
+    ahead = major[1:] > major[:-1]
+    level = major[1:] == major[:-1]
+    rising = minor[1:] > minor[:-1] if strictly else minor[1:] >= minor[:-1]
+    return bool(np.all(ahead | (level & rising)))
 
 
 def _statements(text: str) -> list[str]:
