@@ -162,6 +162,8 @@ MUTATIONS = [
     ("module robot", "module robot\n  t : bool init false;"),
     ('label "is_D" = s=32;', 'label "is_D" = s=32 & s>1;'),
     ('label "is_D" = s=32;', 'label "init" = s=32;'),
+    ('label "is_D" = s=32;', 'label "is_D" = t=32;'),
+    ('label "is_D" = s=32;', 'label "is_D" = s=3 | (t>=1 & s<=4);'),
     ('label "is_D" = s=32;', 'label "is_D" = s=32;\nlabel "is_D" = s=1;'),
     ("[GoRight] s=0", "[module] s=0"),
     ("endmodule", 'endmodule\nrewards "r" true : 1; endrewards'),
@@ -345,6 +347,22 @@ def test_text_edited(grid_export: str, edit: str) -> None:
         assert fast is None
     else:
         assert assert_equivalent(text)
+
+
+@pytest.mark.parametrize(
+    "label",
+    [
+        "(s>=5 & s<=3) | (s>=2 & s<=8)",  # an empty interval within another
+        "(s>=2 & s<=9) | (s>=4 & s<=12) | s=7 | s=9",  # overlapping ones
+        "(s>=-5 & s<=1) | (s>=30 & s<=40) | s=-1 | s=99",  # beyond the variable's range
+        "s=2147483647 | (s>=-2147483648 & s<=0)",  # far beyond
+    ],
+)
+def test_label_intervals(label: str) -> None:
+    old = 'label "is_D" = s=32;'
+    text = (MODELS / "ride.nm").read_text().replace(old, f'label "is_D" = {label};')
+    assert label in text
+    assert assert_equivalent(text)
 
 
 @pytest.mark.parametrize("name", ["se", "e", "s2", "x_1"])

@@ -356,30 +356,20 @@ class FlatModel:
         )
 
     def _label_states(self, text: str, values: np.ndarray) -> np.ndarray:
-        """A disjunction of ``s=N`` and ``(s>=A & s<=B)``, grouped by parentheses, or false."""
+        """A disjunction of ``s=N`` and ``(s>=A & s<=B)``, grouped by parentheses, or false.
+
+        The intervals are marked all at once: a label can name most of 10^6 states one by one.
+        """
         assert self.variable is not None
-        variable = self.variable.name
-        members = np.zeros(len(values), dtype=bool)
         if text == "false":
-            return members
-        atoms: list[tuple[int, int]] = []
-
-        def range_atom(match: re.Match[str]) -> str:
-            left, low, right, high = match.groups()
-            if left != variable or right != variable:
-                raise _NotFlat
-            atoms.append((int(low), int(high)))
-            return "#"
-
-        rest = _RANGE_ATOM.sub(range_atom, text)
-
-        def equal_atom(match: re.Match[str]) -> str:
-            if match.group(1) != variable:
-                raise _NotFlat
-            atoms.append((int(match.group(2)), int(match.group(2))))
-            return "#"
-
-        rest = _EQUAL_ATOM.sub(equal_atom, rest).replace(" ", "")
+            return np.zeros(len(values), dtype=bool)
+        ranges = _RANGE_ATOM.findall(text)
+        rest = _RANGE_ATOM.sub("#", text)
+        equals = _EQUAL_ATOM.findall(rest)
+        rest = _EQUAL_ATOM.sub("#", rest).replace(" ", "")
+        names = {name for left, _, right, _ in ranges for name in (left, right)}
+        if names.union(name for name, _ in equals) != {self.variable.name}:
+            raise _NotFlat
         if not re.fullmatch(r"\(*#\)*(?:\|\(*#\)*)*", rest):
             raise _NotFlat
         depth = 0
@@ -389,10 +379,14 @@ class FlatModel:
                 raise _NotFlat
         if depth != 0:
             raise _NotFlat
-        for low, high in atoms:
-            lo, hi = np.searchsorted(values, [low, high + 1])
-            members[lo:hi] = True
-        return members
+        low = [int(low) for _, low, _, _ in ranges] + [int(value) for _, value in equals]
+        high = [int(high) for _, _, _, high in ranges] + [int(value) for _, value in equals]
+        start = np.searchsorted(values, low)
+        stop = np.searchsorted(values, [h + 1 for h in high])
+        some = start < stop
+        cover = np.bincount(start[some], minlength=len(values) + 1)
+        cover -= np.bincount(stop[some], minlength=len(values) + 1)
+        return np.cumsum(cover[:-1]) > 0
 
 
 def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
