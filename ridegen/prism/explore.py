@@ -974,13 +974,15 @@ def state_names_from_comments(text: str, var: Variable, values: np.ndarray) -> l
     The first comment for a value in the variable's range names it. Whole-list operations, as
     a 10^6-state export has as many comments.
     """
-    found = _STATE_NAME_AFTER_NEWLINE.findall(text)
+    pieces = _STATE_NAME_AFTER_NEWLINE.split(text)  # strings, not a tuple per comment
+    values_named, named = pieces[1::3], pieces[2::3]
     first = _STATE_NAME.match(text)
     if first is not None:
-        found.insert(0, first.groups())
-    keys = list(map(int, [digits for digits, _ in found]))
+        values_named.insert(0, first.group(1))
+        named.insert(0, first.group(2))
+    keys = list(map(int, values_named))
     # Built backwards, so that the first comment for a value is written last and stays.
-    names = dict(zip(reversed(keys), [name for _, name in reversed(found)], strict=True))
+    names = dict(zip(reversed(keys), reversed(named), strict=True))
     if names and (min(names) < var.low or max(names) > var.high):
         names = {value: name for value, name in names.items() if var.low <= value <= var.high}
     if not names:

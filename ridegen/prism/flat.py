@@ -122,6 +122,7 @@ class FlatModel:
         self.command_state: list[str] = []  # the guard's value, as written
         self.command_action: list[int] = []
         self.command_updates: list[str] = []  # each in _COMMAND's update-list form
+        self.comment_text = source.text  # holds every "// state N: NAME" line of the text
 
     # text -> commands ---------------------------------------------------------------------
 
@@ -131,6 +132,8 @@ class FlatModel:
             text = text.replace("\r\n", "\n").replace("\r", "\n")  # PRISM's line ends
         pieces = _COMMAND_LINE.split(text)
         between = pieces[::_GROUPS]  # the lines around the command lines
+        if text is self.source.text:
+            self.comment_text = "".join(between)  # the same lines, a fifth of the text to search
         lines = iter(_statements(between[0]))
         self._declarations(lines)
         if len(pieces) > 1:
@@ -339,7 +342,7 @@ class FlatModel:
         )
         for label, text in self.labels.items():
             mdp.labels[label] = self._label_states(text, state_values[:, 0])
-        mdp.state_names = state_names_from_comments(self.source.text, variable, state_values)
+        mdp.state_names = state_names_from_comments(self.comment_text, variable, state_values)
         try:
             mdp.validate()
         except ValueError:
