@@ -303,14 +303,14 @@ class FlatModel:
         lengths = counts[live]
         transition_start = np.zeros(len(live) + 1, dtype=np.int64)
         np.cumsum(lengths, out=transition_start[1:])
-        choice_of = np.repeat(np.arange(len(live)), lengths)
         gather: np.ndarray | None = None  # where each transition's update is; None: in place
         if not in_file_order:
             gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
                 int(transition_start[-1])
             )
         targets = number[target if gather is None else target[gather]]
-        if not _in_order(choice_of, targets, strictly=True):
+        if not _rising_within(targets, transition_start):
+            choice_of = np.repeat(np.arange(len(live)), lengths)
             order = np.lexsort((targets, choice_of))
             targets, gather = targets[order], order if gather is None else gather[order]
             same = (choice_of[1:] == choice_of[:-1]) & (targets[1:] == targets[:-1])
@@ -366,12 +366,12 @@ class FlatModel:
         assert self.variable is not None
         if text == "false":
             return np.zeros(len(values), dtype=bool)
-        ranges = _RANGE_ATOM.findall(text)
-        rest = _RANGE_ATOM.sub("#", text)
-        equals = _EQUAL_ATOM.findall(rest)
-        rest = _EQUAL_ATOM.sub("#", rest).replace(" ", "")
-        names = {name for left, _, right, _ in ranges for name in (left, right)}
-        if names.union(name for name, _ in equals) != {self.variable.name}:
+        # re.split: the text around the atoms, then each atom's groups, as flat strings
+        ranges = _RANGE_ATOM.split(text)
+        equals = _EQUAL_ATOM.split("#".join(ranges[::5]))
+        rest = "#".join(equals[::3]).replace(" ", "")
+        names = {*ranges[1::5], *ranges[3::5], *equals[1::3]}
+        if names != {self.variable.name}:
             raise _NotFlat
         if not re.fullmatch(r"\(*#\)*(?:\|\(*#\)*)*", rest):
             raise _NotFlat
@@ -382,8 +382,8 @@ class FlatModel:
                 raise _NotFlat
         if depth != 0:
             raise _NotFlat
-        low = [int(low) for _, low, _, _ in ranges] + [int(value) for _, value in equals]
-        high = [int(high) for _, _, _, high in ranges] + [int(value) for _, value in equals]
+        low = list(map(int, ranges[2::5])) + list(map(int, equals[2::3]))
+        high = list(map(int, ranges[4::5])) + list(map(int, equals[2::3]))
         start = np.searchsorted(values, low)
         stop = np.searchsorted(values, [h + 1 for h in high])
         some = start < stop
@@ -421,13 +421,20 @@ def _distinct(*arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     return np.flatnonzero(present) + low, [position[a - low] for a in arrays]
 
 
-def _in_order(major: np.ndarray, minor: np.ndarray, strictly: bool = False) -> bool:
+def _in_order(major: np.ndarray, minor: np.ndarray) -> bool:
     """Whether the (major, minor) pairs already ascend, so that a stable sort would not move
-    them: exports list states, actions and targets in order, and sorting millions costs."""
+    them: exports list states and actions in order, and sorting millions costs."""
     ahead = major[1:] > major[:-1]
     level = major[1:] == major[:-1]
-    rising = minor[1:] > minor[:-1] if strictly else minor[1:] >= minor[:-1]
-    return bool(np.all(ahead | (level & rising)))
+    return bool(np.all(ahead | (level & (minor[1:] >= minor[:-1]))))
+
+
+def _rising_within(values: np.ndarray, start: np.ndarray) -> bool:
+    """Whether values rise strictly within each run ``start[k]:start[k + 1]`` (none empty):
+    then they need no sort and repeat nowhere, as in exports."""
+    rising = values[1:] > values[:-1]
+    rising[start[1:-1] - 1] = True  # from one run to the next
+    return bool(rising.all())
 
 
 def _statements(text: str) -> list[str]:
