@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import random
 import re
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -22,7 +23,7 @@ from ridegen.export.prism import render_prism
 from ridegen.mdp import MDP, Variable
 from ridegen.prism import load_model
 from ridegen.prism.explore import state_names_from_comments
-from ridegen.prism.flat import read_flat
+from ridegen.prism.flat import command_patterns, read_flat
 from ridegen.regions import build_mdp
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 
@@ -373,3 +374,45 @@ def test_variable_names_and_exponents(name: str) -> None:
     assert first in text
     text = text.replace(first, f"8.5e-1:({name}'=21) + 7.8E-2:({name}'=22) + 72e-3:({name}'=23)")
     assert assert_equivalent(text)
+
+
+@st.composite
+def command_lines(draw: st.DrawFn) -> str:
+    """Command lines built from the pieces of the flat form, most of them well formed."""
+    space = st.sampled_from(["", "", " ", "  ", "\t", "\xa0"])
+    number = st.sampled_from(
+        ["1", "25", "3/4", "007/10", ".5", "0.25", "1e-3", "2E-1", "1/0", "1e+3"]
+    )
+    target = st.sampled_from(["0", "3", "-2", "12", "01", "-0"])
+    updates = []
+    for _ in range(draw(st.integers(1, 3))):
+        bare = f"({draw(space)}x'{draw(space)}={draw(space)}{draw(target)}{draw(space)})"
+        if draw(st.integers(0, 5)):
+            bare = f"{draw(number)}{draw(space)}:{draw(space)}{bare}"
+        updates.append(f"{draw(space)}{bare}{draw(space)}")
+    pieces = [
+        draw(space),
+        f"[{draw(space)}{draw(st.sampled_from(['', 'a', 'go2']))}{draw(space)}]",
+        f"{draw(space)}{draw(st.sampled_from(['x', 'x', 'y']))}{draw(space)}={draw(target)}",
+        f"{draw(space)}->{draw(space)}",
+        draw(st.sampled_from(["+", "+", "+", " + ", ";", "+ +"])).join(updates),
+        f"{draw(space)};{draw(space)}",
+        draw(st.sampled_from(["", "", "// c; d", "/ x", "x"])),
+    ]
+    for _ in range(draw(st.integers(0, 2))):  # now and then a stray piece
+        k = draw(st.integers(0, len(pieces)))
+        pieces.insert(k, draw(st.sampled_from([" ", "+", ";", ":", "(", ")", "'", "=", "-", "."])))
+    return "".join(pieces)
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="possessive repeats came in Python 3.11")
+@settings(max_examples=500, deadline=None)
+@given(st.lists(command_lines(), min_size=1, max_size=6), st.lists(st.sampled_from(["", "// c"])))
+def test_possessive_patterns_are_the_plain_ones(lines: list[str], comments: list[str]) -> None:
+    """Possessive repeats only save time: every line matches, and every text splits, the same."""
+    plain, possessive = command_patterns("*"), command_patterns("*+")
+    for line in lines:
+        one, other = plain[0].fullmatch(line.strip()), possessive[0].fullmatch(line.strip())
+        assert (one and one.groups()) == (other and other.groups())
+    text = "\n".join(["mdp", *comments, *lines, "endmodule"])
+    assert plain[1].split(text) == possessive[1].split(text)
