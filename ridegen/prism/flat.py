@@ -13,11 +13,13 @@ file is one module with one integer variable and one line per command:
     endmodule
     label "is_S" = s=0 | (s>=5 & s<=7) | (s=10 | s=12);
 
-:func:`read_flat` reads exactly this form with regular expressions, line by line, and builds
-the same :class:`Model` as the general path (the tests check that on every shipped and
-generated model). It returns None for anything else, and also for anything unusual in this
-form (a value out of range, a sum that is not exactly one, a deadlock, a repeated target):
-the general path then builds the model or reports the error in its own words.
+:func:`read_flat` reads exactly this form with regular expressions and string methods, each
+run over the whole text or over many commands at once (a Python step per line or per update
+takes seconds at 10^6 states), and builds the same :class:`Model` as the general path (the
+tests check that on every shipped and generated model). It returns None for anything else, and
+also for anything unusual in this form (a value out of range, a sum that is not exactly one, a
+deadlock, a repeated target): the general path then builds the model or reports the error in
+its own words.
 """
 
 from __future__ import annotations
@@ -123,7 +125,7 @@ class _Numbering(dict[str, int]):
 
 
 class FlatModel:
-    """The statements of a flat export, read line by line."""
+    """The statements of a flat export."""
 
     def __init__(self, source: SourceText) -> None:
         self.source = source
@@ -140,12 +142,13 @@ class FlatModel:
 
     def parse(self) -> FlatModel:
         text = self.source.text
-        if "\r" in text:
+        returns = "\r" in text
+        if returns:
             text = text.replace("\r\n", "\n").replace("\r", "\n")  # PRISM's line ends
         pieces = _COMMAND_LINE.split(text)
         between = pieces[::_GROUPS]  # the lines around the command lines
-        if text is self.source.text:
-            self.comment_text = "".join(between)  # the same lines, a fifth of the text to search
+        if not returns:  # else the state names' lines are the text's own, not these
+            self.comment_text = "".join(between)  # all but the commands: a fifth of the text
         lines = iter(_statements(between[0]))
         self._declarations(lines)
         if len(pieces) > 1:
@@ -244,8 +247,8 @@ class FlatModel:
         )
         total = int(counts.sum())
         target = np.empty(total, dtype=np.int64)
-        number = np.empty(total, dtype=np.intp)
-        index = _Numbering()
+        probability = np.empty(total, dtype=np.intp)  # per update, its index in numbering
+        numbering = _Numbering()
         too_big: OverflowError | None = None
         done = 0
         for first in range(0, len(updates), _BLOCK):
@@ -258,17 +261,17 @@ class FlatModel:
             tokens = text.translate(table).split()
             probabilities = tokens[0::2]
             end = done + len(probabilities)
-            number[done:end] = list(map(index.__getitem__, probabilities))
+            probability[done:end] = list(map(numbering.__getitem__, probabilities))
             try:
                 target[done:end] = np.array(tokens[1::2], dtype=np.int64)
             except OverflowError as error:
                 too_big = too_big or error
             done = end
         assert done == total
-        numerator, denominator = _fractions(list(index))
+        numerator, denominator = _fractions(list(numbering))
         if too_big is not None:
             raise too_big  # after every probability is checked, as when all were read at once
-        return counts, target, numerator[number], denominator[number]
+        return counts, target, numerator[probability], denominator[probability]
 
     def build(self, max_states: int) -> Model:
         variable, initial = self.variable, self.initial
@@ -419,8 +422,8 @@ def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
 def _distinct(*arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     """The sorted distinct values of the arrays, and where each entry is among them.
 
-    Values within a few times their count of each other are marked in a table (linear time);
-    sparse ones are sorted.
+    Values spanning at most a few times their number are marked in a table (linear time);
+    sparser ones are sorted.
     """
     every = np.concatenate(arrays)
     low, high = int(every.min()), int(every.max())
