@@ -313,6 +313,12 @@ def test_one_command_line_edited(grid_export: str, where: str, edit: str) -> Non
         assert assert_equivalent(text)
 
 
+def _break_last_update(text: str) -> str:
+    """The file's last command with "x" after its last update."""
+    end = text.index(");\nendmodule")
+    return text[:end] + ")x" + text[end + 1 :]
+
+
 TEXT_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
     "a command after endmodule": (
         True,
@@ -332,6 +338,11 @@ TEXT_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
         lambda t: t.replace("\n\n  // state 1:", '\nlabel "a" = s=1;\n// state 1:'),
     ),
     "ends after the last command": (True, lambda t: t[: t.index("\nendmodule")]),
+    "the last command's update unparseable": (True, lambda t: _break_last_update(t)),
+    "ends after the last command, its update unparseable": (
+        True,
+        lambda t: _break_last_update(t).split("\nendmodule")[0],
+    ),
     "CRLF line ends": (False, lambda t: t.replace("\n", "\r\n")),
     "CR line ends": (False, lambda t: t.replace("\n", "\r")),
     "no line end at the end": (False, lambda t: t.rstrip("\n")),
