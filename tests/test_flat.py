@@ -8,6 +8,9 @@ error).
 from __future__ import annotations
 
 import random
+import re
+import sys
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -17,9 +20,10 @@ from hypothesis import strategies as st
 
 from ridegen.errors import RidegenError, SourceText
 from ridegen.export.prism import render_prism
-from ridegen.mdp import MDP
+from ridegen.mdp import MDP, Variable
 from ridegen.prism import load_model
-from ridegen.prism.flat import read_flat
+from ridegen.prism.explore import state_names_from_comments
+from ridegen.prism.flat import command_patterns, read_flat
 from ridegen.regions import build_mdp
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 
@@ -141,6 +145,10 @@ def flat_models(draw: st.DrawFn) -> str:
 @settings(max_examples=300, deadline=None)
 @given(flat_models())
 def test_random_flat_models(text: str) -> None:
+    """Read by the fast path unless lark warns (of a deadlock)."""
+    fast, general = both_ways(text)
+    if fast is None:
+        assert isinstance(general, RidegenError) or general.warnings  # type: ignore[attr-defined]
     assert_equivalent(text)
 
 
@@ -155,6 +163,8 @@ MUTATIONS = [
     ("module robot", "module robot\n  t : bool init false;"),
     ('label "is_D" = s=32;', 'label "is_D" = s=32 & s>1;'),
     ('label "is_D" = s=32;', 'label "init" = s=32;'),
+    ('label "is_D" = s=32;', 'label "is_D" = t=32;'),
+    ('label "is_D" = s=32;', 'label "is_D" = s=3 | (t>=1 & s<=4);'),
     ('label "is_D" = s=32;', 'label "is_D" = s=32;\nlabel "is_D" = s=1;'),
     ("[GoRight] s=0", "[module] s=0"),
     ("endmodule", 'endmodule\nrewards "r" true : 1; endrewards'),
@@ -197,3 +207,223 @@ def test_random_line_shuffles_of_an_export() -> None:
         rng.shuffle(body)
         text = "\n".join(lines[:start] + body + lines[end:]) + "\n"
         assert assert_equivalent(text)
+
+
+def names_one_by_one(text: str, var: Variable, values: np.ndarray) -> list[str] | None:
+    """state_names_from_comments as it was, a match at a time: the specification."""
+    names: dict[int, str] = {}
+    for match in re.finditer(
+        r"^[ \t]*//[ \t]*state[ \t]+(\d+)[ \t]*:[ \t]*(\S(?:.*\S)?)[ \t]*$", text, re.M
+    ):
+        value = int(match.group(1))
+        if var.low <= value <= var.high and value not in names:
+            names[value] = match.group(2)
+    if not names:
+        return None
+    return [names.get(int(x), f"({var.name}={var.show(int(x))})") for x in values[:, 0]]
+
+
+@st.composite
+def comment_lines(draw: st.DrawFn) -> str:
+    """``// state N: NAME`` comments, some of them odd, and other lines, with any line ends."""
+    lines = []
+    for _ in range(draw(st.integers(0, 10))):
+        odd = draw(st.integers(0, 3)) == 0
+        blank = st.sampled_from(["", " ", "\t", "\xa0", "\x0b"] if odd else ["", " ", "\t"])
+        value = str(draw(st.integers(-1, 7)))
+        parts = [
+            draw(blank),
+            draw(st.sampled_from(["/", "[a] s=1 -> (s'=0); //"])) if odd else "//",
+            draw(blank),
+            "State" if odd and draw(st.booleans()) else "state",
+            draw(st.sampled_from(["", " "])) if odd else draw(st.sampled_from([" ", "\t"])),
+            draw(st.sampled_from(["07", "\u0663", "9" * 20, value])) if odd else value,
+            draw(blank),
+            ";" if odd and draw(st.booleans()) else ":",
+            draw(blank),
+            draw(st.sampled_from(["a", "a-b", "x y", "", "q 1 "])),
+            draw(blank),
+        ]
+        lines.append("".join(parts))
+        lines.append(draw(st.sampled_from(["\n", "\n", "\r\n", "\r", "\n\n"])))
+    return "".join(lines)
+
+
+@settings(max_examples=300, deadline=None)
+@given(comment_lines(), st.integers(-2, 2))
+def test_state_names_as_one_match_at_a_time(text: str, low: int) -> None:
+    """First line, repeats, values out of range, other digits, other line ends."""
+    var = Variable("s", low, low + 4)
+    values = np.arange(low, low + 5, dtype=np.int64).reshape(-1, 1)
+    assert state_names_from_comments(text, var, values) == names_one_by_one(text, var, values)
+    some = values[[0, 2, 3]]
+    assert state_names_from_comments(text, var, some) == names_one_by_one(text, var, some)
+
+
+@pytest.fixture(scope="module")
+def grid_export() -> str:
+    """Hundreds of commands: an edit can fall at the start, in the middle or at the end."""
+    return export_text(build_mdp(synthetic_road_map(grid_road_map(5, 4), seed=54)))
+
+
+def _first_term(line: str) -> str:
+    return line[line.index("->") + 3 : line.index(" + ")]
+
+
+LINE_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
+    # name: (the fast path must refuse it, the edit of one command line with two updates or more)
+    "semicolon between updates": (True, lambda line: line.replace(" + ", " ; ", 1)),
+    "semicolon in the last update": (True, lambda line: line.replace(");", ";);")),
+    "stray character": (True, lambda line: line.replace(":", ":#", 1)),
+    "exponent with a plus": (True, lambda line: line.replace(_first_term(line), "1e+0:(s'=0)")),
+    "update without probability": (True, lambda line: line.replace(" + ", " + (s'=0) + ", 1)),
+    "empty update": (True, lambda line: line.replace(" + ", " + + ", 1)),
+    "comment before the semicolon": (True, lambda line: line[:-1] + " //;"),
+    "unparseable end": (True, lambda line: line[:-2] + "x);"),
+    "text after the semicolon": (True, lambda line: line + " x"),
+    "a slash after the semicolon": (True, lambda line: line + " / x"),
+    "a statement on the next line": (True, lambda line: line + "\n  x;"),
+    "other variable assigned": (True, lambda line: line.replace("(s'", "(t'", 1)),
+    "other variable in the guard": (True, lambda line: line.replace("] s=", "] t=", 1)),
+    "other variable throughout": (True, lambda line: line.replace("s=", "t=").replace("s'", "t'")),
+    "keyword action": (True, lambda line: re.sub(r"\[\w*\]", "[endmodule]", line)),
+    "split over two lines": (True, lambda line: line.replace("-> ", "->\n", 1)),
+    "negative target": (True, lambda line: line.replace("(s'=", "(s'=-", 1)),
+    "spaces and tabs": (False, lambda line: line.replace(" + ", "\t+", 1).replace(":(", " : ( ")),
+    "no spaces": (False, lambda line: line.replace(" + ", "+").replace(" -> ", "->")),
+    "comment after the command": (False, lambda line: line + " // a; b -> 1:(s'=0);"),
+    "empty and comment lines around": (False, lambda line: f"\n \t\n// x\n{line}\n  // y;\n"),
+}
+
+
+@pytest.mark.parametrize("where", ["first", "middle", "last"])
+@pytest.mark.parametrize("edit", list(LINE_EDITS))
+def test_one_command_line_edited(grid_export: str, where: str, edit: str) -> None:
+    """One odd line among many must be noticed wherever it is, and an odd but valid one read."""
+    lines = grid_export.split("\n")
+    commands = [k for k, line in enumerate(lines) if " + " in line]
+    k = {"first": commands[0], "middle": commands[len(commands) // 2], "last": commands[-1]}[where]
+    refused, change = LINE_EDITS[edit]
+    lines[k] = change(lines[k])
+    text = "\n".join(lines)
+    if refused:
+        fast, _ = both_ways(text)
+        assert fast is None
+    else:
+        assert assert_equivalent(text)
+
+
+def _break_last_update(text: str) -> str:
+    """The file's last command with "x" after its last update."""
+    end = text.index(");\nendmodule")
+    return text[:end] + ")x" + text[end + 1 :]
+
+
+TEXT_EDITS: dict[str, tuple[bool, Callable[[str], str]]] = {
+    "a command after endmodule": (
+        True,
+        lambda t: t.replace("endmodule", "endmodule\n[a] s=0 -> (s'=1);"),
+    ),
+    "a statement before the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 0:", "\n  t : [0..1];\n\n  // state 0:"),
+    ),
+    "endmodule before the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 0:", "\nendmodule\n// state 0:"),
+    ),
+    "no endmodule": (True, lambda t: t[: t.index("endmodule")]),
+    "a label among the commands": (
+        True,
+        lambda t: t.replace("\n\n  // state 1:", '\nlabel "a" = s=1;\n// state 1:'),
+    ),
+    "ends after the last command": (True, lambda t: t[: t.index("\nendmodule")]),
+    "the last command's update unparseable": (True, lambda t: _break_last_update(t)),
+    "ends after the last command, its update unparseable": (
+        True,
+        lambda t: _break_last_update(t).split("\nendmodule")[0],
+    ),
+    "CRLF line ends": (False, lambda t: t.replace("\n", "\r\n")),
+    "CR line ends": (False, lambda t: t.replace("\n", "\r")),
+    "no line end at the end": (False, lambda t: t.rstrip("\n")),
+    "commands in one block": (False, lambda t: t.replace("\n\n  // state", "\n  // state")),
+}
+
+
+@pytest.mark.parametrize("edit", list(TEXT_EDITS))
+def test_text_edited(grid_export: str, edit: str) -> None:
+    refused, change = TEXT_EDITS[edit]
+    text = change(grid_export)
+    if refused:
+        fast, _ = both_ways(text)
+        assert fast is None
+    else:
+        assert assert_equivalent(text)
+
+
+@pytest.mark.parametrize(
+    "label",
+    [
+        "(s>=5 & s<=3) | (s>=2 & s<=8)",  # an empty interval within another
+        "(s>=2 & s<=9) | (s>=4 & s<=12) | s=7 | s=9",  # overlapping ones
+        "(s>=-5 & s<=1) | (s>=30 & s<=40) | s=-1 | s=99",  # beyond the variable's range
+        "s=2147483647 | (s>=-2147483648 & s<=0)",  # far beyond
+    ],
+)
+def test_label_intervals(label: str) -> None:
+    old = 'label "is_D" = s=32;'
+    text = (MODELS / "ride.nm").read_text().replace(old, f'label "is_D" = {label};')
+    assert label in text
+    assert assert_equivalent(text)
+
+
+@pytest.mark.parametrize("name", ["se", "e", "s2", "x_1"])
+def test_variable_names_and_exponents(name: str) -> None:
+    """The variable's letters may be those of an exponent, or it may hold digits."""
+    text = re.sub(r"\bs\b", name, (MODELS / "ride.nm").read_text())
+    first = f"17/20:({name}'=21) + 39/500:({name}'=22) + 9/125:({name}'=23)"
+    assert first in text
+    text = text.replace(first, f"8.5e-1:({name}'=21) + 7.8E-2:({name}'=22) + 72e-3:({name}'=23)")
+    assert assert_equivalent(text)
+
+
+@st.composite
+def command_lines(draw: st.DrawFn) -> str:
+    """Command lines built from the pieces of the flat form, most of them well formed."""
+    space = st.sampled_from(["", "", " ", "  ", "\t", "\xa0"])
+    number = st.sampled_from(
+        ["1", "25", "3/4", "007/10", ".5", "0.25", "1e-3", "2E-1", "1/0", "1e+3"]
+    )
+    target = st.sampled_from(["0", "3", "-2", "12", "01", "-0"])
+    updates = []
+    for _ in range(draw(st.integers(1, 3))):
+        bare = f"({draw(space)}x'{draw(space)}={draw(space)}{draw(target)}{draw(space)})"
+        if draw(st.integers(0, 5)):
+            bare = f"{draw(number)}{draw(space)}:{draw(space)}{bare}"
+        updates.append(f"{draw(space)}{bare}{draw(space)}")
+    pieces = [
+        draw(space),
+        f"[{draw(space)}{draw(st.sampled_from(['', 'a', 'go2']))}{draw(space)}]",
+        f"{draw(space)}{draw(st.sampled_from(['x', 'x', 'y']))}{draw(space)}={draw(target)}",
+        f"{draw(space)}->{draw(space)}",
+        draw(st.sampled_from(["+", "+", "+", " + ", ";", "+ +"])).join(updates),
+        f"{draw(space)};{draw(space)}",
+        draw(st.sampled_from(["", "", "// c; d", "/ x", "x"])),
+    ]
+    for _ in range(draw(st.integers(0, 2))):  # now and then a stray piece
+        k = draw(st.integers(0, len(pieces)))
+        pieces.insert(k, draw(st.sampled_from([" ", "+", ";", ":", "(", ")", "'", "=", "-", "."])))
+    return "".join(pieces)
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="possessive repeats came in Python 3.11")
+@settings(max_examples=500, deadline=None)
+@given(st.lists(command_lines(), min_size=1, max_size=6), st.lists(st.sampled_from(["", "// c"])))
+def test_possessive_patterns_are_the_plain_ones(lines: list[str], comments: list[str]) -> None:
+    """Possessive repeats only save time: every line matches, and every text splits, the same."""
+    plain, possessive = command_patterns("*"), command_patterns("*+")
+    for line in lines:
+        one, other = plain[0].fullmatch(line.strip()), possessive[0].fullmatch(line.strip())
+        assert (one and one.groups()) == (other and other.groups())
+    text = "\n".join(["mdp", *comments, *lines, "endmodule"])
+    assert plain[1].split(text) == possessive[1].split(text)

@@ -13,17 +13,22 @@ file is one module with one integer variable and one line per command:
     endmodule
     label "is_S" = s=0 | (s>=5 & s<=7) | (s=10 | s=12);
 
-:func:`read_flat` reads exactly this form with regular expressions, line by line, and builds
-the same :class:`Model` as the general path (the tests check that on every shipped and
-generated model). It returns None for anything else, and also for anything unusual in this
-form (a value out of range, a sum that is not exactly one, a deadlock, a repeated target):
-the general path then builds the model or reports the error in its own words.
+:func:`read_flat` reads exactly this form with regular expressions and string methods, each
+run over the whole text or over many commands at once (a Python step per line or per update
+takes seconds at 10^6 states), and builds the same :class:`Model` as the general path (the
+tests check that on every shipped and generated model). It returns None for anything else, and
+also for anything unusual in this form (a value out of range, a sum that is not exactly one, a
+deadlock, a repeated target): the general path then builds the model or reports the error in
+its own words.
 """
 
 from __future__ import annotations
 
 import re
+import sys
+from collections.abc import Iterator
 from fractions import Fraction
+from itertools import repeat
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,21 +42,49 @@ from ridegen.prism.parser import keywords
 
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _INT = r"(?:0|[1-9][0-9]*)"
-_NUMBER = r"(?:[0-9]+/[1-9][0-9]*|[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
+# No "+" in an exponent: "+" always separates updates.
+_NUMBER = r"(?:[0-9]+/[1-9][0-9]*|[0-9]*\.?[0-9]+(?:[eE]-?[0-9]+)?)"
+# \s of a statement, which holds no line end; in the whole text it keeps to one line.
+_W = r"[^\S\n]"
+
+
+def command_patterns(many: str) -> tuple[re.Pattern[str], re.Pattern[str]]:
+    """A command statement's pattern, and that of a command's line in the whole text, with
+    every repeat of whitespace and of updates written ``many``: ``*`` or the possessive ``*+``.
+
+    An update list is checked with its command: one update without a probability, or any
+    number with one, each assigning the guard's variable. The line pattern starts at the line
+    end before the line (a literal first character: re then skips ahead quickly); re.split
+    reads it into strings, not a match object per line.
+    """
+    w = _W + many
+    bare = rf"{w}\({w}(?P=variable)'{w}={w}-?{_INT}{w}\){w}"
+    update = rf"{w}{_NUMBER}{w}:{bare}"
+    command = (
+        rf"\[{w}({_IDENT})?{w}\]{w}(?P<variable>{_IDENT}){w}={w}(-?{_INT}){w}->{w}"
+        rf"({update}(?:\+{update}){many}|{bare}){w};"
+    )
+    return re.compile(command), re.compile(rf"\n{w}{command}{w}(?://[^\n]*)?$", re.M)
+
 
 _MODEL_TYPE = re.compile(r"mdp|nondeterministic")
 _MODULE = re.compile(rf"module\s+({_IDENT})")
 _VARIABLE = re.compile(
     rf"({_IDENT})\s*:\s*\[\s*(-?{_INT})\s*\.\.\s*(-?{_INT})\s*\](?:\s+init\s+(-?{_INT}))?\s*;"
 )
-_COMMAND = re.compile(rf"\[\s*({_IDENT})?\s*\]\s*({_IDENT})\s*=\s*(-?{_INT})\s*->\s*(.*?)\s*;")
+# Possessive repeats (Python 3.11 on) spare re the states to backtrack to, a fifth of its time
+# on a big text; no repeat in these patterns is followed by what it could match.
+_COMMAND, _COMMAND_LINE = command_patterns("*+" if sys.version_info >= (3, 11) else "*")
+_GROUPS = 1 + _COMMAND_LINE.groups
+_PUNCTUATION = str.maketrans(":()=+", "     ")
+_BLOCK = 1 << 16  # commands whose update lists _updates splits at once
+# A line, after the line end before it, that is neither empty nor a comment.
+_STATEMENT_LINE = re.compile(rf"\n(?!{_W}*(?://|\n|\Z))")
 _LABEL = re.compile(rf'label\s+"({_IDENT})"\s*=\s*(.*?)\s*;')
 _RANGE_ATOM = re.compile(
     rf"\(\s*({_IDENT})\s*>=\s*(-?{_INT})\s*&\s*({_IDENT})\s*<=\s*(-?{_INT})\s*\)"
 )
 _EQUAL_ATOM = re.compile(rf"({_IDENT})\s*=\s*(-?{_INT})")
-
-_LINE_END = re.compile(r"\r\n|\r|\n")
 
 MAX_RANGE = 1 << 40
 """Variable ranges beyond this go to the general path (and its --max-states check)."""
@@ -83,8 +116,16 @@ def build_flat(flat: FlatModel, max_states: int) -> Model | None:
         return None
 
 
+class _Numbering(dict[str, int]):
+    """Numbers 0, 1, 2, ... for keys in the order they are first looked up."""
+
+    def __missing__(self, key: str) -> int:
+        self[key] = len(self)
+        return len(self) - 1
+
+
 class FlatModel:
-    """The statements of a flat export, read line by line."""
+    """The statements of a flat export."""
 
     def __init__(self, source: SourceText) -> None:
         self.source = source
@@ -92,28 +133,31 @@ class FlatModel:
         self.initial = 0
         self.actions: dict[str, int] = {}
         self.labels: dict[str, str] = {}
-        self.command_state: list[int] = []
+        self.command_state: list[str] = []  # the guard's value, as written
         self.command_action: list[int] = []
-        self.command_updates: list[str] = []
+        self.command_updates: list[str] = []  # each in _COMMAND's update-list form
+        self.comment_text = source.text  # holds every "// state N: NAME" line of the text
 
     # text -> commands ---------------------------------------------------------------------
 
     def parse(self) -> FlatModel:
-        lines = iter(self._statements())
-        self._expect(_MODEL_TYPE, next(lines, ""))
-        module = self._expect(_MODULE, next(lines, "")).group(1)
-        declaration = self._expect(_VARIABLE, next(lines, ""))
-        name, low, high, init = declaration.groups()
-        low_value, high_value = int(low), int(high)
-        self.initial = int(init) if init is not None else low_value
-        if (
-            not low_value <= self.initial <= high_value
-            or high_value - low_value > MAX_RANGE
-            or {module, name} & keywords()
-            or module == name
-        ):
-            raise _NotFlat
-        self.variable = Variable(name, low_value, high_value)
+        text = self.source.text
+        returns = "\r" in text
+        if returns:
+            text = text.replace("\r\n", "\n").replace("\r", "\n")  # PRISM's line ends
+        pieces = _COMMAND_LINE.split(text)
+        between = pieces[::_GROUPS]  # the lines around the command lines
+        if not returns:  # else the state names' lines are the text's own, not these
+            self.comment_text = "".join(between)  # all but the commands: a fifth of the text
+        lines = iter(_statements(between[0]))
+        self._declarations(lines)
+        if len(pieces) > 1:
+            if _STATEMENT_LINE.search("".join(between[1:-1])):
+                raise _NotFlat  # a statement among the commands that is not one
+            for line in lines:
+                self._command(line)
+            self._command_lines(pieces)
+            lines = iter(_statements(between[-1]))
         for line in lines:
             if line == "endmodule":
                 break
@@ -128,16 +172,22 @@ class FlatModel:
             self.labels[label] = match.group(2)
         return self
 
-    def _statements(self) -> list[str]:
-        """Non-empty lines without comments; each must be one whole statement."""
-        statements = []
-        # Lines end where PRISM's lexer ends a comment (\n, \r), not at every character
-        # str.splitlines knows.
-        for raw in _LINE_END.split(self.source.text):
-            line = raw.split("//", 1)[0].strip()
-            if line:
-                statements.append(line)
-        return statements
+    def _declarations(self, lines: Iterator[str]) -> None:
+        """The model type, the module and its variable."""
+        self._expect(_MODEL_TYPE, next(lines, ""))
+        module = self._expect(_MODULE, next(lines, "")).group(1)
+        declaration = self._expect(_VARIABLE, next(lines, ""))
+        name, low, high, init = declaration.groups()
+        low_value, high_value = int(low), int(high)
+        self.initial = int(init) if init is not None else low_value
+        if (
+            not low_value <= self.initial <= high_value
+            or high_value - low_value > MAX_RANGE
+            or {module, name} & keywords()
+            or module == name
+        ):
+            raise _NotFlat
+        self.variable = Variable(name, low_value, high_value)
 
     @staticmethod
     def _expect(pattern: re.Pattern[str], line: str) -> re.Match[str]:
@@ -152,59 +202,94 @@ class FlatModel:
         assert self.variable is not None
         if variable != self.variable.name:
             raise _NotFlat
-        action = action or ""
-        if action in keywords() or action == self.variable.name:
-            raise _NotFlat
-        self.command_state.append(int(value))
-        self.command_action.append(self.actions.setdefault(action, len(self.actions)))
+        self.command_state.append(value)
+        self.command_action.append(self._action(action))
         self.command_updates.append(updates)
+
+    def _command_lines(self, pieces: list[str]) -> None:
+        """The commands _COMMAND_LINE split off, a field at a time."""
+        assert self.variable is not None
+        if set(pieces[2::_GROUPS]) != {self.variable.name}:
+            raise _NotFlat
+        actions = pieces[1::_GROUPS]
+        index = {action: self._action(action) for action in dict.fromkeys(actions)}
+        self.command_action.extend(map(index.__getitem__, actions))
+        self.command_state.extend(pieces[3::_GROUPS])
+        self.command_updates.extend(pieces[4::_GROUPS])
+
+    def _action(self, action: str | None) -> int:
+        """The action's number, in order of first appearance."""
+        assert self.variable is not None
+        name = action or ""
+        if name in keywords() or name == self.variable.name:
+            raise _NotFlat
+        return self.actions.setdefault(name, len(self.actions))
 
     # commands -> arrays -----------------------------------------------------------------------
 
     def _updates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per update: its command, target value, exact numerator and denominator."""
+        """Per command its number of updates; per update its target value, exact numerator
+        and denominator.
+
+        parse checked every update list, so splitting the joined lists at their punctuation
+        leaves a probability and a target per update: string operations on many commands at
+        once, where a match per update took seconds at 10^6 states. A block of commands at a
+        time, so that the strings made stay few and reuse the memory of the last block's.
+        """
         assert self.variable is not None
-        v = re.escape(self.variable.name)
-        term = re.compile(rf"\s*(?:({_NUMBER})\s*:\s*)?\(\s*{v}'\s*=\s*(-?{_INT})\s*\)\s*")
-        counts = np.empty(len(self.command_updates), dtype=np.int64)
-        numbers: list[str] = []
-        targets: list[int] = []
-        for k, text in enumerate(self.command_updates):
-            parts = text.split("+")
-            counts[k] = len(parts)
-            for part in parts:
-                found = term.fullmatch(part)
-                if found is None:
-                    raise _NotFlat
-                number, target = found.groups()
-                if number is None:
-                    if len(parts) != 1:
-                        raise _NotFlat
-                    number = "1"
-                numbers.append(number)
-                targets.append(int(target))
-        numerator, denominator = _fractions(numbers)
-        command = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-        return command, np.asarray(targets, dtype=np.int64), numerator, denominator
+        name = self.variable.name
+        # If its letters are in no probability or target, dropping them drops just its name.
+        drop_name = set(name).isdisjoint("0123456789eE")
+        table = str.maketrans(":()=+'", "      ", name) if drop_name else _PUNCTUATION
+        updates = self.command_updates
+        counts = 1 + np.fromiter(
+            map(str.count, updates, repeat("+")), dtype=np.int64, count=len(updates)
+        )
+        total = int(counts.sum())
+        target = np.empty(total, dtype=np.int64)
+        probability = np.empty(total, dtype=np.intp)  # per update, its index in numbering
+        numbering = _Numbering()
+        too_big: OverflowError | None = None
+        done = 0
+        for first in range(0, len(updates), _BLOCK):
+            block = updates[first : first + _BLOCK]
+            text = "\n".join(block)
+            if text.count(":") != counts[first : first + _BLOCK].sum():
+                text = "\n".join(u if ":" in u else "1:" + u for u in block)  # probability one
+            if not drop_name:
+                text = text.replace(f"{name}'", " ")
+            tokens = text.translate(table).split()
+            probabilities = tokens[0::2]
+            end = done + len(probabilities)
+            probability[done:end] = list(map(numbering.__getitem__, probabilities))
+            try:
+                target[done:end] = np.array(tokens[1::2], dtype=np.int64)
+            except OverflowError as error:
+                too_big = too_big or error
+            done = end
+        assert done == total
+        numerator, denominator = _fractions(list(numbering))
+        if too_big is not None:
+            raise too_big  # after every probability is checked, as when all were read at once
+        return counts, target, numerator[probability], denominator[probability]
 
     def build(self, max_states: int) -> Model:
         variable, initial = self.variable, self.initial
         assert variable is not None
         if not self.command_state:
             raise _NotFlat
-        command, target_value, numerator, denominator = self._updates()
+        counts, target_value, numerator, denominator = self._updates()
         source_value = np.asarray(self.command_state, dtype=np.int64)
         if target_value.min() < variable.low or target_value.max() > variable.high:
             raise _NotFlat
         # Reachable states from the initial one, numbered by value (PRISM's order).
-        values = np.unique(np.concatenate([source_value, target_value, [initial]]))
-        source = np.searchsorted(values, source_value)
-        target = np.searchsorted(values, target_value)
+        values, (source, target, [start]) = _distinct(
+            source_value, target_value, np.array([initial], dtype=np.int64)
+        )
         graph = sp.csr_array(
-            (np.ones(len(target), dtype=np.int8), (source[command], target)),
+            (np.ones(len(target), dtype=np.int8), (np.repeat(source, counts), target)),
             shape=(len(values), len(values)),
         )
-        start = int(np.searchsorted(values, initial))
         order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
         if len(order) > max_states:
             raise _NotFlat
@@ -217,30 +302,40 @@ class FlatModel:
         action_names = sorted(self.actions, key=lambda a: (a != "", self.actions[a]))
         rank = np.empty(len(self.actions), dtype=np.int64)
         rank[[self.actions[a] for a in action_names]] = np.arange(len(action_names))
-        command_rank = rank[np.asarray(self.command_action, dtype=np.int64)]
+        command_action = np.asarray(self.command_action, dtype=np.int64)
+        command_rank = rank[command_action]
         live = np.flatnonzero(reachable[source])
-        live = live[np.lexsort((live, command_rank[live], source[live]))]
+        in_file_order = len(live) == len(source_value)
+        if not _in_order(source[live], command_rank[live]):
+            live = live[np.lexsort((live, command_rank[live], source[live]))]
+            in_file_order = False
         state_of_choice = number[source[live]]
         choices_per_state = np.bincount(state_of_choice, minlength=n)
         if np.any(choices_per_state == 0):
             raise _NotFlat  # deadlocks: the general path fixes and reports them
         update_start = np.zeros(len(source_value) + 1, dtype=np.int64)
-        np.cumsum(np.bincount(command, minlength=len(source_value)), out=update_start[1:])
-        lengths = update_start[live + 1] - update_start[live]
+        np.cumsum(counts, out=update_start[1:])
+        lengths = counts[live]
         transition_start = np.zeros(len(live) + 1, dtype=np.int64)
         np.cumsum(lengths, out=transition_start[1:])
-        gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
-            int(transition_start[-1])
-        )
-        choice_of = np.repeat(np.arange(len(live)), lengths)
-        targets = number[target[gather]]
-        order = np.lexsort((targets, choice_of))
-        targets, gather = targets[order], gather[order]
-        same = (choice_of[1:] == choice_of[:-1]) & (targets[1:] == targets[:-1])
-        if np.any(same):
-            raise _NotFlat  # repeated targets are merged by the general path
-        num, den = numerator[gather], denominator[gather]
-        used = sorted({int(self.command_action[c]) for c in live.tolist()}, key=lambda a: rank[a])
+        gather: np.ndarray | None = None  # where each transition's update is; None: in place
+        if not in_file_order:
+            gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
+                int(transition_start[-1])
+            )
+        targets = number[target if gather is None else target[gather]]
+        if not _rising_within(targets, transition_start):
+            choice_of = np.repeat(np.arange(len(live)), lengths)
+            order = np.lexsort((targets, choice_of))
+            targets, gather = targets[order], order if gather is None else gather[order]
+            same = (choice_of[1:] == choice_of[:-1]) & (targets[1:] == targets[:-1])
+            if np.any(same):
+                raise _NotFlat  # repeated targets are merged by the general path
+        num, den = numerator, denominator
+        if gather is not None:
+            num, den = num[gather], den[gather]
+        used_actions = np.bincount(command_action[live], minlength=len(self.actions))
+        used = sorted(np.flatnonzero(used_actions).tolist(), key=lambda a: rank[a])
         remap = np.zeros(len(self.actions), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
         names_by_index = {index: name for name, index in self.actions.items()}
@@ -249,7 +344,7 @@ class FlatModel:
         state_values = values[reachable].reshape(-1, 1)
         mdp = MDP(
             choice_start=choice_start,
-            choice_action=remap[np.asarray(self.command_action, dtype=np.int64)[live]],
+            choice_action=remap[command_action[live]],
             actions=tuple(names_by_index[a] for a in used),
             transition_start=transition_start,
             transition_target=targets.astype(np.int64),
@@ -262,7 +357,7 @@ class FlatModel:
         )
         for label, text in self.labels.items():
             mdp.labels[label] = self._label_states(text, state_values[:, 0])
-        mdp.state_names = state_names_from_comments(self.source.text, variable, state_values)
+        mdp.state_names = state_names_from_comments(self.comment_text, variable, state_values)
         try:
             mdp.validate()
         except ValueError:
@@ -279,30 +374,20 @@ class FlatModel:
         )
 
     def _label_states(self, text: str, values: np.ndarray) -> np.ndarray:
-        """A disjunction of ``s=N`` and ``(s>=A & s<=B)``, grouped by parentheses, or false."""
+        """A disjunction of ``s=N`` and ``(s>=A & s<=B)``, grouped by parentheses, or false.
+
+        The intervals are marked all at once: a label can name most of 10^6 states one by one.
+        """
         assert self.variable is not None
-        variable = self.variable.name
-        members = np.zeros(len(values), dtype=bool)
         if text == "false":
-            return members
-        atoms: list[tuple[int, int]] = []
-
-        def range_atom(match: re.Match[str]) -> str:
-            left, low, right, high = match.groups()
-            if left != variable or right != variable:
-                raise _NotFlat
-            atoms.append((int(low), int(high)))
-            return "#"
-
-        rest = _RANGE_ATOM.sub(range_atom, text)
-
-        def equal_atom(match: re.Match[str]) -> str:
-            if match.group(1) != variable:
-                raise _NotFlat
-            atoms.append((int(match.group(2)), int(match.group(2))))
-            return "#"
-
-        rest = _EQUAL_ATOM.sub(equal_atom, rest).replace(" ", "")
+            return np.zeros(len(values), dtype=bool)
+        # re.split: the text around the atoms, then each atom's groups, as flat strings
+        ranges = _RANGE_ATOM.split(text)
+        equals = _EQUAL_ATOM.split("#".join(ranges[::5]))
+        rest = "#".join(equals[::3]).replace(" ", "")
+        names = {*ranges[1::5], *ranges[3::5], *equals[1::3]}
+        if names != {self.variable.name}:
+            raise _NotFlat
         if not re.fullmatch(r"\(*#\)*(?:\|\(*#\)*)*", rest):
             raise _NotFlat
         depth = 0
@@ -312,27 +397,69 @@ class FlatModel:
                 raise _NotFlat
         if depth != 0:
             raise _NotFlat
-        for low, high in atoms:
-            lo, hi = np.searchsorted(values, [low, high + 1])
-            members[lo:hi] = True
-        return members
+        low = list(map(int, ranges[2::5])) + list(map(int, equals[2::3]))
+        high = list(map(int, ranges[4::5])) + list(map(int, equals[2::3]))
+        start = np.searchsorted(values, low)
+        stop = np.searchsorted(values, [h + 1 for h in high])
+        some = start < stop
+        cover = np.bincount(start[some], minlength=len(values) + 1)
+        cover -= np.bincount(stop[some], minlength=len(values) + 1)
+        return np.cumsum(cover[:-1]) > 0
 
 
 def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Exact reduced numerators and denominators of ``431/500``, ``1`` and ``0.25``."""
-    numerator = np.empty(len(numbers), dtype=np.int64)
-    denominator = np.empty(len(numbers), dtype=np.int64)
-    cache: dict[str, tuple[int, int]] = {}
     limit = 1 << 53  # numerator / denominator in floats is then correctly rounded
+    pairs = np.empty((len(numbers), 2), dtype=np.int64)
     for k, text in enumerate(numbers):
-        pair = cache.get(text)
-        if pair is None:
-            value = Fraction(text)
-            if not 0 < value <= 1 or value.denominator > limit:
-                raise _NotFlat
-            pair = cache[text] = (value.numerator, value.denominator)
-        numerator[k], denominator[k] = pair
-    return numerator, denominator
+        value = Fraction(text)
+        if not 0 < value <= 1 or value.denominator > limit:
+            raise _NotFlat
+        pairs[k] = value.numerator, value.denominator
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _distinct(*arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The sorted distinct values of the arrays, and where each entry is among them.
+
+    Values spanning at most a few times their number are marked in a table (linear time);
+    sparser ones are sorted.
+    """
+    every = np.concatenate(arrays)
+    low, high = int(every.min()), int(every.max())
+    if high - low >= 4 * len(every) + 1024:
+        values = np.unique(every)
+        return values, [np.searchsorted(values, a) for a in arrays]
+    present = np.zeros(high - low + 1, dtype=bool)
+    present[every - low] = True
+    position = np.cumsum(present) - 1
+    return np.flatnonzero(present) + low, [position[a - low] for a in arrays]
+
+
+def _in_order(major: np.ndarray, minor: np.ndarray) -> bool:
+    """Whether the (major, minor) pairs already ascend, so that a stable sort would not move
+    them: exports list states and actions in order, and sorting millions costs."""
+    ahead = major[1:] > major[:-1]
+    level = major[1:] == major[:-1]
+    return bool(np.all(ahead | (level & (minor[1:] >= minor[:-1]))))
+
+
+def _rising_within(values: np.ndarray, start: np.ndarray) -> bool:
+    """Whether values rise strictly within each run ``start[k]:start[k + 1]`` (none empty):
+    then they need no sort and repeat nowhere, as in exports."""
+    rising = values[1:] > values[:-1]
+    rising[start[1:-1] - 1] = True  # from one run to the next
+    return bool(rising.all())
+
+
+def _statements(text: str) -> list[str]:
+    """Non-empty lines without comments; each must be one whole statement."""
+    statements = []
+    for raw in text.split("\n"):
+        line = raw.split("//", 1)[0].strip()
+        if line:
+            statements.append(line)
+    return statements
 
 
 def _fits_int32(variable: Variable) -> bool:
