@@ -38,7 +38,7 @@ from ridegen.errors import SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
 from ridegen.prism.explore import state_names_from_comments
 from ridegen.prism.model import Model
-from ridegen.prism.parser import keywords
+from ridegen.prism.parser import INT_LIMIT, keywords
 
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _INT = r"(?:0|[1-9][0-9]*)"
@@ -112,8 +112,8 @@ def build_flat(flat: FlatModel, max_states: int) -> Model | None:
     """The model of parsed flat statements (commands -> MDP), or None if they are unusual."""
     try:
         return flat.build(max_states)
-    except _NotFlat:
-        return None
+    except (_NotFlat, OverflowError):
+        return None  # OverflowError: a literal beyond int64, which the general path names
 
 
 class _Numbering(dict[str, int]):
@@ -142,6 +142,8 @@ class FlatModel:
 
     def parse(self) -> FlatModel:
         text = self.source.text
+        if _odd_whitespace(text):
+            raise _NotFlat
         returns = "\r" in text
         if returns:
             text = text.replace("\r\n", "\n").replace("\r", "\n")  # PRISM's line ends
@@ -181,7 +183,8 @@ class FlatModel:
         low_value, high_value = int(low), int(high)
         self.initial = int(init) if init is not None else low_value
         if (
-            not low_value <= self.initial <= high_value
+            max(abs(low_value), abs(high_value)) >= INT_LIMIT
+            or not low_value <= self.initial <= high_value
             or high_value - low_value > MAX_RANGE
             or {module, name} & keywords()
             or module == name
@@ -282,6 +285,8 @@ class FlatModel:
         source_value = np.asarray(self.command_state, dtype=np.int64)
         if target_value.min() < variable.low or target_value.max() > variable.high:
             raise _NotFlat
+        if np.abs(source_value).max() >= INT_LIMIT:
+            raise _NotFlat  # the general path refuses such literals by name
         # Reachable states from the initial one, numbered by value (PRISM's order).
         values, (source, target, [start]) = _distinct(
             source_value, target_value, np.array([initial], dtype=np.int64)
@@ -399,12 +404,30 @@ class FlatModel:
             raise _NotFlat
         low = list(map(int, ranges[2::5])) + list(map(int, equals[2::3]))
         high = list(map(int, ranges[4::5])) + list(map(int, equals[2::3]))
+        if max(map(abs, low + high), default=0) >= INT_LIMIT:
+            raise _NotFlat
         start = np.searchsorted(values, low)
         stop = np.searchsorted(values, [h + 1 for h in high])
         some = start < stop
         cover = np.bincount(start[some], minlength=len(values) + 1)
         cover -= np.bincount(stop[some], minlength=len(values) + 1)
         return np.cumsum(cover[:-1]) > 0
+
+
+_ODD_WHITESPACE = re.compile(r"[^\S \t\n\r\f]")
+
+
+def _odd_whitespace(text: str) -> bool:
+    """Whether the text has whitespace that PRISM's lexer does not skip.
+
+    PRISM skips spaces, tabs, line ends and form feeds. The patterns here use Python's class of
+    whitespace, which also takes the vertical tab, the separators 0x1c to 0x1f and Unicode
+    spaces: such a text goes to the lark parser, which refuses them outside comments. Testing
+    for single characters scans 200 MB in a tenth of a second, a pattern in 0.6 s.
+    """
+    if any(char in text for char in "\x0b\x1c\x1d\x1e\x1f"):
+        return True
+    return not text.isascii() and _ODD_WHITESPACE.search(text) is not None
 
 
 def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
