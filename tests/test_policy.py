@@ -248,7 +248,7 @@ def test_solver_reuses_the_previous_chains_order() -> None:
     rhs = rng.uniform(0.0, 0.02, first.shape[0])
     previous = ChainSolver(first)
     assert previous.uses_lu and not previous.reused_order
-    solver = ChainSolver(second, previous=previous)
+    solver = ChainSolver(second, previous=previous.factoring)
     assert solver.reused_order
     x, residual = solver.solve(rhs)
     fresh, _ = ChainSolver(second).solve(rhs)
@@ -264,7 +264,7 @@ def test_solver_drops_an_order_that_fills_in() -> None:
     shuffle = rng.permutation(grid.shape[0])
     scrambled = sp.csr_array(grid[shuffle][:, shuffle])
     rhs = rng.uniform(0.0, 0.02, grid.shape[0])
-    solver = ChainSolver(scrambled, previous=ChainSolver(grid))
+    solver = ChainSolver(scrambled, previous=ChainSolver(grid).factoring)
     assert solver.uses_lu and not solver.reused_order
     x, residual = solver.solve(rhs)
     assert residual < 1e-14

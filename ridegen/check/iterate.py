@@ -31,6 +31,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ridegen.check.policy import (
     ChainSolver,
+    Factoring,
     MaybeSystem,
     attractor,
     max_policy,
@@ -449,11 +450,13 @@ def policy_iteration(
     rows = initial_policy(system, maximize) if rows is None else rows.copy()
     sign = 1.0 if maximize else -1.0
     iterations = 0
-    solver: ChainSolver | None = None
+    factoring: Factoring | None = None
     while True:
         iterations += 1
         matrix, rhs = system.chain(rows)
-        solver = ChainSolver(matrix, previous=solver)
+        solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
+        solver = ChainSolver(matrix, previous=factoring)
+        factoring = solver.factoring
         x, solve_residual = solver.solve(rhs)
         x = np.clip(x, 0.0, 1.0)
         q = system.q(x)

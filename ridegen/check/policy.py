@@ -310,6 +310,15 @@ def thin(matrix: sp.csc_array) -> bool:
     return envelope <= THIN_ENVELOPE * pattern.nnz * np.sqrt(k)
 
 
+@dataclass(frozen=True)
+class Factoring:
+    """What a :class:`ChainSolver` passes on to the solver of policy iteration's next chain."""
+
+    uses_lu: bool
+    ordering: np.ndarray | None
+    fill: int
+
+
 class ChainSolver:
     """Solves ``(I - P) y = r`` for one transient chain P, for several right-hand sides.
 
@@ -317,15 +326,16 @@ class ChainSolver:
     stays sparse). Others try BiCGSTAB (Jacobi-preconditioned) first and fall back to LU:
     chains that mix fast (random, expander-like graphs, where LU fills in catastrophically)
     converge in a few dozen iterations, and chains that mix slowly are in practice long and
-    thin. ``prefer_lu`` skips the Krylov attempt. ``previous`` is the solver of policy
-    iteration's previous chain: LU if that one needed LU, and in its fill-reducing order.
+    thin. ``prefer_lu`` skips the Krylov attempt. ``previous`` is the :attr:`factoring` of
+    policy iteration's previous chain: LU if that one needed LU, and in its fill-reducing order
+    (only the order is kept, so the previous LU can be freed before this one is made).
     """
 
     def __init__(
         self,
         matrix: sp.csr_array,
         prefer_lu: bool = False,
-        previous: ChainSolver | None = None,
+        previous: Factoring | None = None,
     ) -> None:
         k = matrix.shape[0]
         self.k = k
@@ -446,6 +456,10 @@ class ChainSolver:
     @property
     def uses_lu(self) -> bool:
         return self.lu is not None
+
+    @property
+    def factoring(self) -> Factoring:
+        return Factoring(self.uses_lu, self.ordering, self.fill)
 
 
 def solve_chain(

@@ -37,6 +37,7 @@ from ridegen.check.graph import prob1a, prob1e
 from ridegen.check.iterate import Precision, policy_iteration_statement
 from ridegen.check.policy import (
     ChainSolver,
+    Factoring,
     MaybeSystem,
     attractor,
     chain_backward,
@@ -156,11 +157,13 @@ def reachability_reward(
     system = replace(system, to_yes=costs)
     sign = 1.0 if maximize else -1.0
     rounds = 0
-    solver: ChainSolver | None = None
+    factoring: Factoring | None = None
     while True:
         rounds += 1
         matrix, rhs = system.chain(rows)
-        solver = ChainSolver(matrix, previous=solver)
+        solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
+        solver = ChainSolver(matrix, previous=factoring)
+        factoring = solver.factoring
         x, residual = solver.solve(rhs)
         with np.errstate(invalid="ignore"):
             q = system.q(x)
