@@ -38,7 +38,7 @@ from ridegen.errors import SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
 from ridegen.prism.explore import state_names_from_comments
 from ridegen.prism.model import Model
-from ridegen.prism.parser import INT_LIMIT, keywords
+from ridegen.prism.parser import INT_LIMIT, MAX_EXPONENT, keywords
 
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _INT = r"(?:0|[1-9][0-9]*)"
@@ -435,6 +435,9 @@ def _fractions(numbers: list[str]) -> tuple[np.ndarray, np.ndarray]:
     limit = 1 << 53  # numerator / denominator in floats is then correctly rounded
     pairs = np.empty((len(numbers), 2), dtype=np.int64)
     for k, text in enumerate(numbers):
+        _, e, exponent = text.lower().partition("e")
+        if e and abs(int(exponent)) > MAX_EXPONENT:
+            raise _NotFlat  # before Fraction works out 10^exponent: the general path refuses it
         value = Fraction(text)
         if not 0 < value <= 1 or value.denominator > limit:
             raise _NotFlat

@@ -29,6 +29,8 @@ from ridegen.errors import RidegenError, SourceText
 from ridegen.prism import ast
 
 INT_LIMIT = 1 << 62  # integer literals beyond this would overflow the vectorised evaluation
+MAX_EXPONENT = 400
+"""Decimal exponents beyond this leave the range of doubles (and 10^exponent takes ages)."""
 
 # Terminal categories used to summarise long lists of expected tokens.
 _EXPRESSION_START = {
@@ -84,7 +86,15 @@ class _ToAst(Transformer):
         text = str(token)
         if any(c in text for c in ".eE"):
             mantissa, _, exponent = text.lower().partition("e")
+            if abs(int(exponent or 0)) > MAX_EXPONENT:
+                raise _refuse(token, f"the number {text} is outside the range of doubles")
             value = Fraction(mantissa) * Fraction(10) ** int(exponent or 0)
+            try:
+                underflows = value != 0 and float(value) == 0.0
+            except OverflowError:
+                raise _refuse(token, f"the number {text} is outside the range of doubles") from None
+            if underflows:
+                raise _refuse(token, f"the number {text} is too small for a double: it would be 0")
             return ast.Literal(value, text, **_pos(token))
         value_int = int(text)
         if value_int >= INT_LIMIT:
