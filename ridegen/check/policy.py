@@ -360,7 +360,7 @@ class ChainSolver:
     def _factor(self) -> None:
         """Sparse LU in SuperLU's own (COLAMD) order, with partial pivoting."""
         self.lu = sla.splu(self.system)
-        self.ordering = np.argsort(self.lu.perm_c)
+        self.ordering = None
         self.fill = self.lu.nnz
         self.reused_order = False
 
@@ -459,7 +459,11 @@ class ChainSolver:
 
     @property
     def factoring(self) -> Factoring:
-        return Factoring(self.uses_lu, self.ordering, self.fill)
+        """The order to pass on: the reused one, or the inverse of SuperLU's column order."""
+        ordering = self.ordering
+        if ordering is None and self.lu is not None:
+            ordering = np.argsort(self.lu.perm_c)
+        return Factoring(self.uses_lu, ordering, self.fill)
 
 
 def solve_chain(
