@@ -30,6 +30,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ridegen.mdp import MDP
 
 PROPERTY = 'Pmax=? [ "is_S" U "is_D" ]'
 DEFAULT_SIZES = "11,29,99"
@@ -122,7 +126,7 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
     }
 
 
-def _yardstick(mdp) -> float:  # type: ignore[no-untyped-def]
+def _yardstick(mdp: MDP) -> float:
     """Seconds of one pass over the transitions (a sparse matrix-vector product), the best of 20.
 
     Linear work whose cost per transition still grows with size on a real machine (the arrays

@@ -252,7 +252,6 @@ class FlatModel:
         target = np.empty(total, dtype=np.int64)
         probability = np.empty(total, dtype=np.intp)  # per update, its index in numbering
         numbering = _Numbering()
-        too_big: OverflowError | None = None
         done = 0
         for first in range(0, len(updates), _BLOCK):
             block = updates[first : first + _BLOCK]
@@ -265,15 +264,10 @@ class FlatModel:
             probabilities = tokens[0::2]
             end = done + len(probabilities)
             probability[done:end] = list(map(numbering.__getitem__, probabilities))
-            try:
-                target[done:end] = np.array(tokens[1::2], dtype=np.int64)
-            except OverflowError as error:
-                too_big = too_big or error
+            target[done:end] = np.array(tokens[1::2], dtype=np.int64)  # OverflowError: not flat
             done = end
         assert done == total
         numerator, denominator = _fractions(list(numbering))
-        if too_big is not None:
-            raise too_big  # after every probability is checked, as when all were read at once
         return counts, target, numerator[probability], denominator[probability]
 
     def build(self, max_states: int) -> Model:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import pickle
 import re
+import sys
 from fractions import Fraction
 from functools import cache
 from importlib import resources
@@ -86,14 +87,13 @@ class _ToAst(Transformer):
         text = str(token)
         if any(c in text for c in ".eE"):
             mantissa, _, exponent = text.lower().partition("e")
-            if abs(int(exponent or 0)) > MAX_EXPONENT:
+            power = int(exponent or 0)
+            value = (
+                Fraction(mantissa) * Fraction(10) ** power if abs(power) <= MAX_EXPONENT else None
+            )
+            if value is None or value > sys.float_info.max:
                 raise _refuse(token, f"the number {text} is outside the range of doubles")
-            value = Fraction(mantissa) * Fraction(10) ** int(exponent or 0)
-            try:
-                underflows = value != 0 and float(value) == 0.0
-            except OverflowError:
-                raise _refuse(token, f"the number {text} is outside the range of doubles") from None
-            if underflows:
+            if value != 0 and float(value) == 0.0:
                 raise _refuse(token, f"the number {text} is too small for a double: it would be 0")
             return ast.Literal(value, text, **_pos(token))
         value_int = int(text)
