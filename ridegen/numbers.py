@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from fractions import Fraction
 
 MAX_EXPONENT = 400
@@ -44,3 +45,26 @@ def outside_doubles(value: Fraction, normal: bool = False) -> str | None:
     if normal and 0 < abs(value) < SMALLEST_NORMAL:
         return "below the smallest normal double (2.2e-308), which Storm cannot read"
     return None
+
+
+def decimal_text(
+    numerator: int, denominator: int, fallback: Callable[[int, int], str] | None = None
+) -> str:
+    """Exact decimal text of numerator/denominator if finite, else ``fallback`` (by default
+    the shortest text of the nearest double)."""
+    fallback = fallback or (lambda n, d: repr(n / d))
+    d, twos, fives = denominator, 0, 0
+    while d % 2 == 0:
+        d //= 2
+        twos += 1
+    while d % 5 == 0:
+        d //= 5
+        fives += 1
+    if d != 1:
+        return fallback(numerator, denominator)
+    digits = max(twos, fives)
+    scaled = numerator * (10**digits // denominator)
+    whole, fraction = divmod(scaled, 10**digits)
+    if digits == 0 or fraction == 0:
+        return str(whole)
+    return f"{whole}.{str(fraction).rjust(digits, '0').rstrip('0')}"

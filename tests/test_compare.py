@@ -99,6 +99,42 @@ def test_different_properties_stay_different(a: str, b: str) -> None:
     assert normalise_property(a) != normalise_property(b)
 
 
+@pytest.mark.parametrize(
+    "text",
+    [
+        "P=? [ F<=K (-x > -3) ]",
+        'P=? [ "a" U<=K (-x > -3) ]',
+        "P=? [ F<=K (-x) > -3 ]",
+        "P=? [ F (-x > -3) ]",
+        "P=? [ F<=k (x=1) ]",
+        'Pmax=? [ F<=K+2 "goal" ]',
+        "Rmin=? [ I=K-1 ]",
+        'P=? [ "a" U[1,2] "b" ]',
+        'P=? [ F "a" | "b" & "c" ]',
+        "x - (y - z)",
+        'P>=.55 [ F "a" ]',
+        "x * 1e-3",
+    ],
+)
+def test_the_normal_form_is_its_own_normal_form(text: str) -> None:
+    """Printed back, a property reads as the same property (after a bound, "-x" would not)."""
+    key = normalise_property(text)
+    assert not key.startswith("~"), key
+    assert normalise_property(key) == key
+
+
+@given(st.text(alphabet='PRUFGX=?[]()!&|<>"abK 0.5{}:,-*/+', max_size=30))
+def test_normalising_twice_changes_nothing(text: str) -> None:
+    key = normalise_property(text)
+    if not key.startswith("~"):  # "~ " marks text outside the grammar, compared as written
+        assert normalise_property(key) == key
+
+
+def test_a_number_beyond_doubles_is_kept_as_written() -> None:
+    """Not expanded to an exact fraction of 10^99999999 (which would take minutes)."""
+    assert normalise_property('P>=1E-99999999 [ F "a" ]') == 'P>=1e-99999999 [ F "a" ]'
+
+
 @given(st.text(alphabet='PRUFGX=?[]()!&|<>"ab 0.5{}:,-*/+', max_size=40))
 def test_normalise_never_fails_and_ignores_surrounding_space(text: str) -> None:
     key = normalise_property(text)

@@ -20,10 +20,11 @@ from hypothesis import strategies as st
 from ridegen.environment import RoadMap, format_road_map, load_environment, parse_environment
 from ridegen.errors import SourceText
 from ridegen.export import export_environment, export_mdp, model_header
-from ridegen.export.explicit import decimal_text, write_explicit
+from ridegen.export.explicit import write_explicit
 from ridegen.export.labels import translate_property
 from ridegen.export.prism import render_prism, state_set_expression
 from ridegen.mdp import MDP
+from ridegen.numbers import decimal_text
 from ridegen.regions import build_mdp
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 

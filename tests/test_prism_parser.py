@@ -357,3 +357,11 @@ def test_a_call_in_a_step_bound_gets_a_hint() -> None:
         error = syntax_error(text, parse)
         assert "F<=(floor(k/2))" in (error.hint or ""), text
     assert syntax_error('Pmax=? [ F<=K ) "a" ]', parse).hint is None
+
+
+def test_less_than_a_negative_number_without_a_space_gets_a_hint() -> None:
+    """PRISM lexes ``<-`` as one token (renaming), so ``x<-1`` is a syntax error there too."""
+    error = syntax_error("mdp module m x : [-2..2]; [] x<-1 -> true; endmodule")
+    assert "found '<-'" in error.message and (error.line, error.column) == (1, 31)
+    assert "x < -1" in (error.hint or "")
+    assert model("mdp module m x : [-2..2]; [] x < -1 -> true; endmodule").modules

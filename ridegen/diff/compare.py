@@ -42,6 +42,7 @@ from lark.exceptions import LarkError
 
 from ridegen.diff.prism_outputs import ConstantValue, PrismOutput, PrismResult, Value
 from ridegen.errors import RidegenError
+from ridegen.numbers import decimal_text, unreadable
 
 FLOATING_POINT_ERROR = 1e-12
 """PRISM's absolute allowance for floating-point storage (its Accuracy.FLOATING_POINT_ERROR)."""
@@ -220,12 +221,22 @@ def _op(item: Tree | Token) -> str:
     return str(item.children[0]) if isinstance(item, Tree) else str(item)
 
 
+def _after_bound(bound: str, operand: _Expr) -> str:
+    """The operand of a bounded temporal operator; after a bound a leading "-" would continue
+    the bound (F<=K -x > 1 is F<=(K-x) > 1), so such an operand keeps its parentheses."""
+    text = _wrap(operand, _TUN)
+    return f"({text})" if bound and text.startswith("-") else text
+
+
 @v_args(inline=True)
 class _Canonical(Transformer):
     """Print a parsed property with single spaces and only the parentheses PRISM needs."""
 
     def number(self, token: Token) -> _Expr:
-        return _ATOM, str(Fraction(str(token)))
+        if unreadable(str(token)):
+            return _ATOM, str(token).lower()
+        value = Fraction(str(token))
+        return _ATOM, decimal_text(value.numerator, value.denominator)
 
     def ident(self, token: Token) -> _Expr:
         return _ATOM, str(token)
@@ -257,12 +268,12 @@ class _Canonical(Transformer):
 
     def tbin(self, left: _Expr, op: Any, *rest: Any) -> _Expr:
         bound = rest[0] if len(rest) == 2 else ""
-        right = rest[-1]
-        return _TBIN, f"{_wrap(left, _TUN)} {_op(op)}{bound} {_wrap(right, _TUN)}"
+        right = _after_bound(bound, rest[-1])
+        return _TBIN, f"{_wrap(left, _TUN)} {_op(op)}{bound} {right}"
 
     def tun(self, op: Any, *rest: Any) -> _Expr:
         bound = rest[0] if len(rest) == 2 else ""
-        return _TUN, f"{_op(op)}{bound} {_wrap(rest[-1], _TUN)}"
+        return _TUN, f"{_op(op)}{bound} {_after_bound(bound, rest[-1])}"
 
     def _bound(self, op: str, expr: _Expr) -> _Part:
         return _Part(f"{op}{_wrap(expr, _ATOM)}")

@@ -27,6 +27,7 @@ import numpy as np
 from ridegen.errors import RidegenError
 from ridegen.files import open_atomic
 from ridegen.mdp import MDP
+from ridegen.numbers import decimal_text
 
 EXTENSIONS = (".tra", ".sta", ".lab")
 BUILT_IN_LABELS = ("init", "deadlock")
@@ -49,29 +50,6 @@ def explicit_base(output: str) -> str:
     if path.suffix in (*EXTENSIONS, ".all"):
         path = path.with_suffix("")
     return str(path)
-
-
-def decimal_text(
-    numerator: int, denominator: int, fallback: Callable[[int, int], str] | None = None
-) -> str:
-    """Exact decimal text of numerator/denominator if finite, else ``fallback`` (by default
-    the shortest text of the nearest double)."""
-    fallback = fallback or (lambda n, d: repr(n / d))
-    d, twos, fives = denominator, 0, 0
-    while d % 2 == 0:
-        d //= 2
-        twos += 1
-    while d % 5 == 0:
-        d //= 5
-        fives += 1
-    if d != 1:
-        return fallback(numerator, denominator)
-    digits = max(twos, fives)
-    scaled = numerator * (10**digits // denominator)
-    whole, fraction = divmod(scaled, 10**digits)
-    if digits == 0 or fraction == 0:
-        return str(whole)
-    return f"{whole}.{str(fraction).rjust(digits, '0').rstrip('0')}"
 
 
 def probability_texts(mdp: MDP, fallback: Callable[[int, int], str] | None = None) -> list[str]:

@@ -17,9 +17,9 @@ from typing import IO
 import jinja2
 import numpy as np
 
-from ridegen.export.explicit import decimal_text
 from ridegen.files import open_atomic
 from ridegen.mdp import MDP
+from ridegen.numbers import decimal_text
 
 MODULE = "robot"
 VARIABLE = "s"

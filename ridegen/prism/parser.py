@@ -550,6 +550,11 @@ def _syntax_error(source: SourceText, error: UnexpectedInput) -> RidegenError:
             )
         found = _describe_found(token)
         hint = _time_bound_hint(error)
+        if token.type == "RENAME":
+            hint = (
+                "'<-' is one token, as in PRISM (renaming in a system block): for less than "
+                "a negative number, write x < -1"
+            )
         return source.error(
             f"syntax error: found {found}, expected {expected}", token.line, token.column, hint
         )
