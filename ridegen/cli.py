@@ -193,6 +193,13 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
     help="Write the policy in PRISM's -exportstrat action-list form.",
 )
 @click.option(
+    "--dot",
+    "dot_file",
+    metavar="FILE",
+    help="Draw the policy as a Graphviz picture: the states it reaches, values, chosen "
+    "actions, outcome probabilities, the most likely route (render: dot -Tsvg FILE).",
+)
+@click.option(
     "--policy",
     "policy_mode",
     type=click.Choice(["auto", "all", "none"]),
@@ -215,6 +222,7 @@ def check(
     max_states: int,
     json_file: str | None,
     strategy_file: str | None,
+    dot_file: str | None,
     policy_mode: str,
 ) -> None:
     """Check the PCTL PROPERTIES (a file) or --prop texts on MODEL (a PRISM MDP)."""
@@ -225,7 +233,7 @@ def check(
     ctx.exit(
         check_files(
             model, properties, prop_texts, constants, wanted, options, json_file,
-            strategy_file, policy_mode, max_states,
+            strategy_file, policy_mode, max_states, dot_file,
         )
     )  # fmt: skip
 

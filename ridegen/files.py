@@ -106,3 +106,9 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def comment_text(text: str) -> str:
+    """Text safe inside a ``//`` comment: nothing in it may end the line (a file name with a
+    line break must not become PRISM code)."""
+    return "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)

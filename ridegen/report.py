@@ -1,4 +1,5 @@
-"""Results as text (PRISM-like lines and a policy table), JSON, and PRISM strategy files."""
+"""Results as text (PRISM-like lines and a policy table), JSON, PRISM strategy files and
+Graphviz pictures of the policy."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import numpy as np
 
 from ridegen import __version__
 from ridegen.check.checker import PropertyResult
+from ridegen.errors import RidegenError
+from ridegen.files import comment_text
 from ridegen.mdp import MDP
 from ridegen.pctl import Cumulative, Instantaneous, Until
 from ridegen.prism import Model
@@ -427,3 +430,102 @@ def strategy_text(result: PropertyResult) -> str:
         f"{mdp.state_tuple(s)}={mdp.action_of(int(c))}" for s, c in enumerate(choice) if c >= 0
     ]
     return "\n".join(lines) + ("\n" if lines else "")
+
+
+# ---------------------------------------------------------------------------------------------
+# pictures
+
+DOT_STATES_MAX = 2000
+"""A picture shows at most this many states (Graphviz lays out a few thousand legibly)."""
+
+
+def _dot_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def _dot_value(result: PropertyResult, state: int) -> str:
+    """A state's value as the table shows it, and exactly where that is short (= 14/25)."""
+    assert result.values is not None
+    shown = _fixed(float(result.values[state]))
+    exact = result.exact_values[state] if result.exact_values is not None else None
+    if isinstance(exact, Fraction) and exact.denominator > 1 and len(str(exact)) <= 16:
+        return f"{shown} = {exact}"
+    return shown
+
+
+def _dot_probability(mdp: MDP, k: int) -> str:
+    if mdp.exact is not None:
+        return str(mdp.exact.fraction(k))
+    return format_float(float(mdp.transition_probability[k]))
+
+
+def policy_dot(result: PropertyResult, model_name: str) -> str:
+    """The policy as a Graphviz picture: the states it reaches from the initial state.
+
+    In the manner of the paper's Fig. 3: each state shows its name and value; the chosen
+    action leads to a small point that splits into its outcomes, labelled with their
+    probabilities (a sure outcome is one arrow). Targets are green with a double border,
+    states where the path formula is already false or the value is 0 under every policy red;
+    the most likely route to a target is drawn thick and blue. Render with ``dot -Tsvg``.
+    """
+    prop = result.prop
+    mdp = prop.model.mdp  # type: ignore[union-attr]
+    policy = result.policy
+    assert policy is not None and result.values is not None
+    reached = np.flatnonzero(_reachable_under_policy(result))
+    if len(reached) > DOT_STATES_MAX:
+        raise RidegenError(
+            f"--dot: the policy reaches {len(reached)} states from the initial state; a "
+            f"picture is drawn for at most {DOT_STATES_MAX}",
+            hint="--json and --export-strategy hold the whole policy",
+        )
+    found = route(result)
+    on_route = set(itertools.pairwise(found[0])) if found is not None else set()
+    right = prop.right_states
+    lines = [
+        f"// ridegen {__version__}: the policy for {comment_text(prop.full_text)}",
+        f"// on {comment_text(model_name)}: the {len(reached)} states it reaches from the "
+        "initial state.",
+        "// Render: dot -Tsvg FILE -o policy.svg",
+        "digraph policy {",
+        "  rankdir=LR;",
+        '  node [shape=ellipse, fontname="Helvetica", fontsize=11];',
+        '  edge [fontname="Helvetica", fontsize=9];',
+        "  start [shape=point, width=0.08];",
+        f"  start -> s{mdp.initial_state};",
+    ]
+    route_style = ', color="#1f6fb4", penwidth=2.2'
+    for state in reached.tolist():
+        label = f"{mdp.state_name(state)}\n{_dot_value(result, state)}"
+        style = ""
+        if right is not None and right[state]:
+            style = ', peripheries=2, style=filled, fillcolor="#d9f0d3"'
+        elif policy[state] < 0 and _why_no_choice(result, state, right) in (
+            "path formula already false",
+            "value 0 under every policy",
+        ):
+            style = ', style=filled, fillcolor="#f4cccc"'
+        lines.append(f"  s{state} [label={_dot_string(label)}{style}];")
+    for state in reached.tolist():
+        c = int(policy[state])
+        if c < 0:
+            continue
+        action = _dot_string(mdp.action_of(c) or "(unlabelled)")
+        lo, hi = int(mdp.transition_start[c]), int(mdp.transition_start[c + 1])
+        targets = mdp.transition_target[lo:hi].tolist()
+        if hi - lo == 1:
+            extra = route_style if (state, targets[0]) in on_route else ""
+            lines.append(f"  s{state} -> s{targets[0]} [label={action}{extra}];")
+            continue
+        into_route = any((state, t) in on_route for t in targets)
+        lines.append(f"  c{c} [shape=point, width=0.05];")
+        lines.append(
+            f"  s{state} -> c{c} [label={action}, arrowhead=none"
+            f"{route_style if into_route else ''}];"
+        )
+        for k, target in zip(range(lo, hi), targets, strict=True):
+            extra = route_style if (state, target) in on_route else ""
+            probability = _dot_string(_dot_probability(mdp, k))
+            lines.append(f"  c{c} -> s{target} [label={probability}{extra}];")
+    lines.append("}")
+    return "\n".join(lines) + "\n"

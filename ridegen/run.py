@@ -27,7 +27,7 @@ from ridegen.prism.explicit import is_explicit, load_explicit
 
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput
-from ridegen.report import json_number, json_report, strategy_text, text_report
+from ridegen.report import json_number, json_report, policy_dot, strategy_text, text_report
 
 _CONSTANT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
 _RANGE = re.compile(r"^(-?\d+):(-?\d+)(?::(-?\d+))?$")
@@ -177,8 +177,15 @@ def check_files(
     strategy_file: str | None,
     policy_mode: str,
     max_states: int = DEFAULT_MAX_STATES,
+    dot_file: str | None = None,
 ) -> int:
     """``ridegen check``: the exit code is 2 if some property could not be checked."""
+    outputs = {"--json": json_file, "--export-strategy": strategy_file, "--dot": dot_file}
+    to_stdout = [option for option, file in outputs.items() if file == "-"]
+    if len(to_stdout) > 1:
+        raise RidegenError(
+            f"{' and '.join(to_stdout)} both write to standard output ('-'): give one a file"
+        )
     load = model_loader(model_file, max_states)
     sources = property_sources(properties_file, prop_texts)
     runs: list[Run] = []
@@ -195,12 +202,14 @@ def check_files(
         for result in results:
             if result.error is not None:
                 click.echo(result.error.format(), err=True)
-        if json_file != "-":
+        if not to_stdout:
             click.echo(text_report(model, model_file, results, policy_mode), nl=False)
     if json_file is not None:
         write_text_atomic(json_file, json.dumps(_json_runs(runs, model_file), indent=1) + "\n")
     if strategy_file is not None:
-        _export_strategy(runs, strategy_file)
+        write_text_atomic(strategy_file, strategy_text(_one_policy(runs, "--export-strategy")))
+    if dot_file is not None:
+        write_text_atomic(dot_file, policy_dot(_one_policy(runs, "--dot"), model_file))
     failed = any(r.error is not None for run in runs for r in run.results)
     return 2 if failed else 0
 
@@ -219,17 +228,18 @@ def _json_runs(runs: list[Run], model_file: str) -> dict:
     }
 
 
-def _export_strategy(runs: list[Run], strategy_file: str) -> None:
+def _one_policy(runs: list[Run], option: str) -> PropertyResult:
+    """The one result whose policy ``option`` writes (one run, one property with a policy)."""
     if len(runs) != 1:
-        raise RidegenError("--export-strategy needs one run: give each constant one value")
+        raise RidegenError(f"{option} needs one run: give each constant one value")
     with_policy = [r for r in runs[0].results if r.policy is not None]
     if len(with_policy) != 1:
         found = len(with_policy)
         raise RidegenError(
-            f"--export-strategy needs exactly one property with a policy, found {found}",
+            f"{option} needs exactly one property with a policy, found {found}",
             hint="choose it with --property NAME or --property N",
         )
-    write_text_atomic(strategy_file, strategy_text(with_policy[0]))
+    return with_policy[0]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -3,17 +3,22 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from fractions import Fraction
 from pathlib import Path
 
+import pydot
 import pytest
 from click.testing import CliRunner
 from conftest import MODELS, PROJECT, REFERENCE
 from references import QVBS, qvbs_reference, storm_values_by_valuation
 
 from ridegen.cli import cli
+from ridegen.files import read_source
+from ridegen.prism import load_model
+from ridegen.report import DOT_STATES_MAX
 
 LOGS = REFERENCE / "prism-logs"
 
@@ -311,3 +316,113 @@ def test_cli_constants_match_the_stages() -> None:
 
     assert ridegen.cli.METHODS == METHODS
     assert ridegen.cli.DEFAULT_MAX_STATES == DEFAULT_MAX_STATES
+
+
+# ---------------------------------------------------------------------------------------------
+# --dot: the policy as a picture
+
+
+def dot_graph(text: str) -> tuple[dict[str, dict], list[tuple[str, str, dict]]]:
+    """Nodes (name -> attributes) and edges of a DOT text, as Graphviz's grammar reads it."""
+    (graph,) = pydot.graph_from_dot_data(text)
+    nodes = {n.get_name(): n.get_attributes() for n in graph.get_nodes()}
+    nodes.pop("node", None)
+    nodes.pop("edge", None)
+    edges = [(e.get_source(), e.get_destination(), e.get_attributes()) for e in graph.get_edges()]
+    return nodes, edges
+
+
+def test_fig3_policy_picture(tmp_path: Path) -> None:
+    """Fig. 3's optimal policy: q0 -a1-> q1 -a3-> q2 (14/25) or q3 (11/25), the route in blue."""
+    picture = tmp_path / "fig3.dot"
+    code, _, err = run("check", str(MODELS / "fig3.nm"), str(MODELS / "fig3.pctl"),
+                       "--dot", str(picture))  # fmt: skip
+    assert code == 0, err
+    nodes, edges = dot_graph(picture.read_text())
+    assert nodes["s0"]["label"] == '"q0\\n0.560000 = 14/25"'
+    assert nodes["s2"]["peripheries"] == "2" and nodes["s3"]["fillcolor"] == '"#f4cccc"'
+    by_pair = {(a, b): attributes for a, b, attributes in edges}
+    assert ("start", "s0") in by_pair
+    assert by_pair[("s0", "s1")]["label"] == '"a1"'
+    (choice,) = [b for a, b in by_pair if a == "s1"]
+    assert by_pair[("s1", choice)]["label"] == '"a3"'
+    assert by_pair[(choice, "s2")]["label"] == '"14/25"'
+    assert by_pair[(choice, "s3")]["label"] == '"11/25"'
+    route = {pair for pair, attributes in by_pair.items() if "penwidth" in attributes}
+    assert route == {("s0", "s1"), ("s1", choice), (choice, "s2")}
+
+
+def test_ride_policy_picture_is_the_policy(ride_model: Path, tmp_path: Path) -> None:
+    """Every state the policy reaches, its chosen action, and its outcomes summing to one."""
+    picture = tmp_path / "ride.dot"
+    code, _, err = run("check", str(ride_model), str(MODELS / "ride.pctl"), "--property", "spec2",
+                       "--dot", str(picture))  # fmt: skip
+    assert code == 0, err
+    entry = check_json(str(ride_model), str(MODELS / "ride.pctl"), "--property", "spec2")
+    entry = entry["properties"][0]
+    mdp = load_model(read_source(ride_model)).mdp
+    action = {row["state"]: row["action"] for row in entry["policy"]}
+    reached, frontier = {mdp.initial_state}, [mdp.initial_state]
+    while frontier:
+        state = frontier.pop()
+        name = mdp.state_name(state)
+        if action[name] is None:
+            continue
+        (choice,) = [c for c in mdp.choices_of(state) if mdp.action_of(c) == action[name]]
+        for target in mdp.distribution(choice):
+            if target not in reached:
+                reached.add(target)
+                frontier.append(target)
+    nodes, edges = dot_graph(picture.read_text())
+    states = {name for name in nodes if re.fullmatch(r"s\d+", name)}
+    assert states == {f"s{s}" for s in reached}
+    for name in states:
+        state = int(name[1:])
+        label = nodes[name]["label"].strip('"').split("\\n")
+        assert label[0] == mdp.state_name(state)
+        assert float(label[1].split(" = ")[0]) == pytest.approx(entry["values"][state], abs=5e-7)
+        out = [(b, attributes) for a, b, attributes in edges if a == name]
+        if action[label[0]] is None:
+            assert out == []
+            continue
+        ((head, attributes),) = out
+        assert attributes["label"] == f'"{action[label[0]]}"'
+        if head.startswith("c"):
+            outcomes = [Fraction(at["label"].strip('"')) for a, _, at in edges if a == head]
+            assert sum(outcomes) == 1
+
+
+def test_policy_picture_errors(tmp_path: Path) -> None:
+    fig3 = str(MODELS / "fig3.nm")
+    code, _, err = run("check", fig3, "--prop", 'Pmax=? [ F "is_R2" ]', "--prop",
+                       'Pmin=? [ F "is_R2" ]', "--dot", str(tmp_path / "p.dot"))  # fmt: skip
+    assert code == 2 and "--dot needs exactly one property with a policy, found 2" in err
+    code, _, err = run("check", fig3, "--prop", 'Pmax=? [ F "is_R2" ]', "--dot", "-",
+                       "--json", "-")  # fmt: skip
+    assert code == 2 and "--json and --dot both write to standard output" in err
+    chain = tmp_path / "chain.nm"
+    last = DOT_STATES_MAX + 1
+    chain.write_text(f"mdp module m x : [0..{last}]; [] x<{last} -> (x'=x+1); endmodule")
+    code, _, err = run("check", str(chain), "--prop", f"Pmax=? [ F x={last} ]",
+                       "--dot", str(tmp_path / "c.dot"))  # fmt: skip
+    assert code == 2 and f"the policy reaches {last + 1} states" in err
+    assert not (tmp_path / "c.dot").exists()
+
+
+def test_policy_picture_to_standard_output_replaces_the_text_report(tmp_path: Path) -> None:
+    """A file name with a line break stays inside its comment: it cannot inject DOT."""
+    model = tmp_path / "fig\n3 -> s9.nm"
+    model.write_text((MODELS / "fig3.nm").read_text())
+    code, out, err = run("check", str(model), str(MODELS / "fig3.pctl"), "--dot", "-")
+    assert code == 0, err
+    assert out.startswith("// ridegen") and "Result:" not in out
+    nodes, _ = dot_graph(out)
+    assert sorted(nodes) == ["c2", "s0", "s1", "s2", "s3", "start"]
+    assert all(line.startswith(("//", "digraph", "  ", "}")) for line in out.splitlines())
+
+
+def test_strategy_to_standard_output_is_the_strategy_alone() -> None:
+    code, out, err = run("check", str(LOGS / "fig3.nm"), str(LOGS / "fig3.props"),
+                         "--property", "1", "--export-strategy", "-")  # fmt: skip
+    assert code == 0, err
+    assert out == (LOGS / "fig3.strat.txt").read_text()

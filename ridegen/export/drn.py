@@ -13,8 +13,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 
 from ridegen.export.explicit import probability_texts
-from ridegen.export.prism import comment_text, write_chunks
-from ridegen.files import open_atomic
+from ridegen.export.prism import write_chunks
+from ridegen.files import comment_text, open_atomic
 from ridegen.mdp import MDP
 
 UNLABELLED = "__NOLABEL__"  # Storm's own name for a choice without an action label

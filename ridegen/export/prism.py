@@ -17,7 +17,7 @@ from typing import IO
 import jinja2
 import numpy as np
 
-from ridegen.files import open_atomic
+from ridegen.files import comment_text, open_atomic
 from ridegen.mdp import MDP
 from ridegen.numbers import decimal_text
 
@@ -39,12 +39,6 @@ def templates() -> jinja2.Environment:
     )
     environment.filters["comment"] = comment_text
     return environment
-
-
-def comment_text(text: str) -> str:
-    """Text safe inside a ``//`` comment: nothing in it may end the line (a file name with a
-    line break must not become PRISM code)."""
-    return "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)
 
 
 def _load_template(name: str) -> str:
