@@ -19,7 +19,7 @@ from ridegen.check.checker import Options, check_property
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text
-from ridegen.prism import Model, load_model
+from ridegen.prism import Model, explore, load_model
 
 QVBS = [
     ("consensus/consensus.2.prism", {"K": "2"}),
@@ -611,3 +611,94 @@ def test_deep_expressions_build_without_recursion() -> None:
     text = f"mdp\nmodule m x : [0..9];\n  [] {guard} -> (x'={value});\nendmodule\n"
     model = load_model(SourceText(text, "deep.nm"))
     assert model.mdp.n_states == 4  # x = 0, 1, 2, 3; x=3 deadlocks
+
+
+# the whole product space at once, against breadth-first search ----------------------------------
+
+
+def build_both(monkeypatch: pytest.MonkeyPatch, source: SourceText, constants=None):
+    """The model by breadth-first search alone, and by expanding the product space at once."""
+    with monkeypatch.context() as patch:
+        patch.setattr(explore, "ENUMERATE_LIMIT", 0)
+        searched = load_model(source, constants, fast_path=False)
+    with monkeypatch.context() as patch:
+        patch.setattr(explore, "LAYER_STATES", 1 << 40)
+        calls = []
+        original = explore._Explorer._enumerate_rest
+
+        def counted(self, *args):
+            calls.append(result := original(self, *args))
+            return result
+
+        patch.setattr(explore._Explorer, "_enumerate_rest", counted)
+        enumerated = load_model(source, constants, fast_path=False)
+    return searched, enumerated, calls
+
+
+def assert_same_model(a: Model, b: Model) -> None:
+    x, y = a.mdp, b.mdp
+    for name in ("choice_start", "choice_action", "transition_start", "transition_target",
+                 "transition_probability", "state_values", "deadlocks"):  # fmt: skip
+        assert np.array_equal(getattr(x, name), getattr(y, name)), name
+    assert (x.actions, x.initial_state, x.variables) == (y.actions, y.initial_state, y.variables)
+    assert (x.exact is None) == (y.exact is None)
+    if x.exact is not None:
+        assert np.array_equal(x.exact.numerator, y.exact.numerator)
+        assert np.array_equal(x.exact.denominator, y.exact.denominator)
+    assert x.labels.keys() == y.labels.keys()
+    assert all(np.array_equal(x.labels[k], y.labels[k]) for k in x.labels)
+    assert a.rewards.keys() == b.rewards.keys()
+    for k in a.rewards:
+        assert all(np.array_equal(p, q) for p, q in zip(a.rewards[k], b.rewards[k], strict=True))
+    assert a.warnings == b.warnings
+
+
+@pytest.mark.parametrize(("name", "constants"), QVBS)
+def test_product_space_expansion_is_breadth_first_search(
+    monkeypatch: pytest.MonkeyPatch, reference, name: str, constants: dict[str, str]
+) -> None:
+    source = read_source(reference / "qvbs" / name)
+    searched, enumerated, calls = build_both(monkeypatch, source, constants)
+    assert_same_model(searched, enumerated)
+    product = 1
+    for v in searched.mdp.variables:
+        product *= v.high - v.low + 1
+    assert bool(calls) == (product <= explore.ENUMERATE_LIMIT)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_product_space_expansion_on_random_models(
+    monkeypatch: pytest.MonkeyPatch, seed: int
+) -> None:
+    source = SourceText(random_prism_model(random.Random(seed)), f"random{seed}.nm")
+    searched, enumerated, calls = build_both(monkeypatch, source)
+    assert_same_model(searched, enumerated)
+    assert calls and calls[0] is not None
+
+
+UNREACHABLE = {  # what x=5 does, and whether the product-space expansion must be discarded
+    "an error": ("[] x=5 -> (x'=x+9);", True),
+    "a division by zero": ("[] x=5 -> 1/(x-5):(x'=1) + 1-1/(x-5):(x'=2);", True),
+    "a normalised distribution": (
+        "[] x=5 -> x/15.0000003:(x'=1) + x/15.0000003:(x'=2) + x/15.0000003:true;",
+        True,
+    ),
+    "inexact arithmetic": ("[] x=5 -> x/5*pow(2.0,-0.5):(x'=1) + 1-x/5*pow(2.0,-0.5):true;", True),
+    "a deadlock": ("", False),
+}
+
+
+@pytest.mark.parametrize("what", sorted(UNREACHABLE))
+def test_unreachable_states_change_nothing(monkeypatch: pytest.MonkeyPatch, what: str) -> None:
+    """x=5 is never reached: what its commands do must not show, as in a search."""
+    command, discarded = UNREACHABLE[what]
+    text = (
+        "mdp\nmodule m\n  x : [0..5] init 0;\n"
+        "  [] x<4 -> 0.5:(x'=x+1) + 0.5:(x'=0);\n  [] x=4 -> true;\n"
+        f"  {command}\nendmodule\n"
+    )
+    searched, enumerated, calls = build_both(monkeypatch, SourceText(text, "u.nm"))
+    assert_same_model(searched, enumerated)
+    assert searched.mdp.n_states == 5 and not searched.warnings
+    assert searched.mdp.exact is not None
+    assert len(calls) == 1 and (calls[0] is None) == discarded

@@ -6,7 +6,9 @@ are packed into int64 words (mixed radix over the variable ranges, first variabl
 significant) so that discovering new states is sorting and searching. Commands are indexed by
 the values their guards fix (``s=5 & ...``): a command is only evaluated on the states it can
 match, and commands that are nothing but fixed values and constant updates (the flat form
-``ridegen export`` writes) are matched against the frontier in one join.
+``ridegen export`` writes) are matched against the frontier in one join. Deep models of small
+product spaces (a counter stepping by one) switch to expanding the whole product space at once
+and keeping what is reachable, which breadth-first search would find the same.
 
 Semantics follow PRISM's for MDPs: every enabled unlabelled command is a choice of its own; for
 each action, every combination of one enabled command from each module that has the action in
@@ -27,6 +29,8 @@ from fractions import Fraction
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order
 
 from ridegen.errors import RidegenError, SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
@@ -43,6 +47,12 @@ from ridegen.prism.encoding import (
     multiply_exact,
 )
 
+ENUMERATE_LIMIT = 1 << 22
+"""Product spaces up to this many states may be expanded whole (see ``_enumerate_rest``)."""
+
+LAYER_STATES = 2048
+"""About as many state expansions as the fixed cost of one breadth-first layer."""
+
 SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not sum to one
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
 _EXACT_MEMO_LIMIT = 100_000
@@ -52,6 +62,9 @@ _STATE_NAME = re.compile(r"^[ \t]*//[ \t]*state[ \t]+(\d+)[ \t]*:[ \t]*(\S(?:.*\
 _STATE_NAME_AFTER_NEWLINE = re.compile("\n" + _STATE_NAME.pattern.removeprefix("^"), re.M)
 
 Rewards = dict[str, tuple[np.ndarray, np.ndarray]]
+_Chunk = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_ChoiceSet"]
+"""Expanded states: per choice its state's key and action, its branch count; per branch the
+target's key; and the choices themselves."""
 RewardItems = dict[str, list[tuple[str | None, ex.Vectorized, ex.Vectorized, ast.RewardItem]]]
 
 
@@ -268,8 +281,22 @@ class _Explorer:
         keyset = KeySet()
         frontier = keyset.add_new(layout.keys(layout.encode(init)))
         init_key = frontier[:1]
-        chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, _ChoiceSet]] = []
+        chunks: list[_Chunk] = []
+        layers, enumerate_tried = 0, False
+        product = math.prod(int(r) for r in layout.radix) if layout.k == 1 else None
         while len(frontier):
+            layers += 1
+            if (
+                not enumerate_tried
+                and product is not None
+                and product <= min(ENUMERATE_LIMIT, self.max_states)
+                and product <= max(8 * keyset.count, layers * LAYER_STATES)
+            ):
+                enumerate_tried = True
+                rest = self._enumerate_rest(product, keyset, frontier)
+                if rest is not None:
+                    chunks.extend(rest)
+                    break
             discovered: list[np.ndarray] = []
             for start in range(0, len(frontier), _BATCH):
                 keys = frontier[start : start + _BATCH]
@@ -281,13 +308,75 @@ class _Explorer:
                 chunks.append((keys[choices.rows], actions, choices.bcount, targets, choices))
                 discovered.append(keyset.add_new(targets))
                 if keyset.count > self.max_states:
-                    raise RidegenError(
-                        f"the model has more than {self.max_states:,} reachable states",
-                        file=self.source.name,
-                        hint="raise the limit with --max-states, or use smaller constants",
-                    )
+                    raise self._too_many_states()
             frontier = np.concatenate(discovered) if discovered else frontier[:0]
         return self._assemble(keyset.all(), init_key, chunks)
+
+    def _enumerate_rest(
+        self, product: int, keyset: KeySet, frontier: np.ndarray
+    ) -> list[_Chunk] | None:
+        """Expand every state of the product space not expanded yet, keep the reachable ones.
+
+        A deep model (a counter stepping by one: consensus, a long road) has thousands of
+        small frontiers, and each costs numpy's fixed overhead of about :data:`LAYER_STATES`
+        state expansions; once that adds up to the size of the whole product space, expanding
+        all of it at once is cheaper. Expanding a state depends only on its values, so the
+        states reachable from the frontier through these expansions, with their choices, are
+        exactly what breadth-first search would find. Anything the search might not have met
+        -- an error or a warning in an unreachable state, exact arithmetic given up there --
+        discards the attempt (None), and the search goes on as if it had not been made.
+        """
+        layout = self.layout
+        expanded = np.ones(product, dtype=bool)
+        expanded[keyset.all()] = False
+        expanded[frontier] = True
+        todo = np.flatnonzero(expanded)
+        warnings, exact = len(self.warnings), self.exact
+        pieces: list[_Chunk] = []
+        failed = False
+        try:
+            for start in range(0, len(todo), _BATCH):
+                keys = todo[start : start + _BATCH]
+                choices, actions = self._expand_batch(layout.decode(layout.words(keys)))
+                rows_of_branch = np.repeat(choices.rows, choices.bcount)
+                targets = layout.keys(layout.words(keys)[rows_of_branch] + choices.delta)
+                pieces.append((keys[choices.rows], actions, choices.bcount, targets, choices))
+        except Exception:  # whatever went wrong, the search meets it only if it is reachable
+            failed = True
+        if failed or len(self.warnings) != warnings or self.exact != exact:
+            del self.warnings[warnings:]
+            self.exact = exact
+            return None
+        sources = np.concatenate([np.repeat(p[0], p[2]) for p in pieces] or [todo[:0]])
+        targets = np.concatenate([p[3] for p in pieces] or [todo[:0]])
+        start_node = np.full(len(frontier), product, dtype=np.int64)
+        graph = sp.csr_array(
+            (
+                np.ones(len(sources) + len(frontier), dtype=np.int8),
+                (np.concatenate([sources, start_node]), np.concatenate([targets, frontier])),
+            ),
+            shape=(product + 1, product + 1),
+        )
+        order = breadth_first_order(graph, product, directed=True, return_predecessors=False)
+        reached = np.zeros(product + 1, dtype=bool)
+        reached[order] = True
+        keyset.add_new(np.flatnonzero(reached[:product]))
+        if keyset.count > self.max_states:
+            raise self._too_many_states()
+        kept: list[_Chunk] = []
+        for keys, actions, counts, targets, choices in pieces:
+            keep = reached[keys]
+            branch_keep = np.repeat(keep, counts)
+            taken = _take(choices, np.flatnonzero(keep), choices.num is not None)
+            kept.append((keys[keep], actions[keep], counts[keep], targets[branch_keep], taken))
+        return kept
+
+    def _too_many_states(self) -> RidegenError:
+        return RidegenError(
+            f"the model has more than {self.max_states:,} reachable states",
+            file=self.source.name,
+            hint="raise the limit with --max-states, or use smaller constants",
+        )
 
     def _group_commands(self) -> None:
         """Per module and action: tables for the flat commands, value buckets for the others."""
@@ -822,7 +911,7 @@ class _Explorer:
         self,
         keys: np.ndarray,
         init_key: Any,
-        chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, _ChoiceSet]],
+        chunks: list[_Chunk],
     ) -> tuple[MDP, Rewards]:
         n = len(keys)
         exact = self.exact and all(c[4].num is not None or len(c[4].prob) == 0 for c in chunks)
