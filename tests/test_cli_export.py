@@ -191,6 +191,38 @@ def test_spec_translates_property_names(spec: str, expected: str) -> None:
     assert out == expected + "\n"
 
 
+OPERATOR_NAMED = """states:
+  q0:
+    properties: [F, G, X, U, W, D]
+    actions:
+      a: {q0: 1}
+initial: q0
+"""
+
+
+@pytest.mark.parametrize(
+    ("spec", "expected"),
+    [
+        ("Pmax=? [ F U D ]", 'Pmax=? [ "is_F" U "is_D" ]'),
+        ("Pmax=? [ G U<=3 D ]", 'Pmax=? [ "is_G" U<=3 "is_D" ]'),
+        ("Pmax=? [ F U (D | G) ]", 'Pmax=? [ "is_F" U ("is_D" | "is_G") ]'),
+        ("Pmax=? [ X U W ]", 'Pmax=? [ "is_X" U "is_W" ]'),
+        ("Pmax=? [ F U U D ]", 'Pmax=? [ F "is_U" U "is_D" ]'),
+        ("Pmax=? [ F U ]", 'Pmax=? [ F "is_U" ]'),
+        ("Pmax=? [ F F ]", 'Pmax=? [ F "is_F" ]'),
+        ("Pmax=? [ G !X ]", 'Pmax=? [ G !"is_X" ]'),
+    ],
+)
+def test_spec_reads_operator_names_by_their_place(spec: str, expected: str, tmp_path: Path) -> None:
+    """F, G, X before a formula are operators; U, W between two formulas too: with properties
+    named F and U, F U D is only well formed as "is_F" U "is_D"."""
+    environment = tmp_path / "operators.yaml"
+    environment.write_text(OPERATOR_NAMED)
+    code, out, err = run("spec", str(environment), spec)
+    assert (code, err) == (0, "")
+    assert out == expected + "\n"
+
+
 def test_spec_translates_several_properties() -> None:
     code, out, _ = run(
         "spec", str(MODELS / "fig3.yaml"), "Pmax=? [ !R3 U R2 ]", "Pmin=? [ F Init ]"

@@ -69,14 +69,61 @@ def _tokens(source: SourceText) -> list[_Token]:
     return tokens
 
 
+MAX_READINGS = 64
+"""How many readings of ambiguous operator names (``F U D``) ``translate_property`` tries."""
+
+
 def translate_property(text: str, properties: Iterable[str], name: str = "<property>") -> str:
-    """Rewrite the bare property names of a PRISM property as the exported labels."""
+    """Rewrite the bare property names of a PRISM property as the exported labels.
+
+    F, G or X before a formula is the operator; but with a property F, ``F U D`` is well
+    formed only as ``"is_F" U "is_D"``. Where the operator reading fails or leaves an
+    operator without its formula, the readings of such names as properties are tried; if
+    none fits, the first reading stands (its error, or its text passed through).
+    """
     source = SourceText(text, name)
     known = list(properties)
-    known_set = set(known)
     tokens = _tokens(source)
+    first = _read(source, tokens, known, frozenset())
+    tried, queue = 1, [(frozenset[int](), first.ambiguous)]
+    while not first.fits and queue and tried < MAX_READINGS:
+        as_property, ambiguous = queue.pop(0)
+        for position in sorted(p for p in ambiguous if p > max(as_property, default=-1)):
+            chosen = as_property | {position}
+            reading = _read(source, tokens, known, chosen)
+            tried += 1
+            if reading.fits:
+                return reading.text
+            queue.append((chosen, reading.ambiguous))
+    if first.error is not None:
+        raise first.error
+    return first.text
+
+
+@dataclass(frozen=True)
+class _Reading:
+    """One reading of a property: its translation or error, whether every operator has its
+    formula, and the places of F, G, X that could also be read as properties."""
+
+    text: str
+    error: RidegenError | None
+    complete: bool
+    ambiguous: frozenset[int]
+
+    @property
+    def fits(self) -> bool:
+        return self.error is None and self.complete
+
+
+def _read(
+    source: SourceText, tokens: list[_Token], known: list[str], as_property: frozenset[int]
+) -> _Reading:
+    """Translate, reading the F, G, X at the places ``as_property`` as properties."""
+    known_set = set(known)
     significant = [k for k, token in enumerate(tokens) if token.kind not in ("space", "comment")]
     replacement: dict[int, str] = {}
+    ambiguous: set[int] = set()
+    complete = True
     expect_operand = True
     skip_bound_until = -1
 
@@ -86,9 +133,10 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
     def next_kind(position: int) -> str | None:
         return tokens[significant[position + 1]].kind if position + 1 < len(significant) else None
 
-    def error(token: _Token, message: str, hint: str | None = None) -> RidegenError:
+    def failed(token: _Token, message: str, hint: str | None = None) -> _Reading:
         line, column = source.position_of(token.start)
-        return source.error(message, line, column, hint)
+        error = source.error(message, line, column, hint)
+        return _Reading("", error, False, frozenset(ambiguous))
 
     def bound_end(position: int) -> int:
         """The last token of a time bound right after a temporal operator (or position)."""
@@ -107,6 +155,10 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
         if position <= skip_bound_until:
             continue
         if token.kind != "name":
+            if (expect_operand and token.text in (")", "]")) or (
+                not expect_operand and token.text in ("(", "!")
+            ):
+                complete = False  # an operator without its formula, or two formulas in a row
             if token.kind in ("string", "number") or token.text in _OPERAND_ENDS:
                 expect_operand = False
             else:
@@ -125,7 +177,7 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
             skip_bound_until = bound_end(position)
             expect_operand = False
             continue
-        if expect_operand and word in UNARY_TEMPORAL:
+        if expect_operand and word in UNARY_TEMPORAL and position not in as_property:
             starts_operand = next_kind(position) in ("name", "string", "number") or following in (
                 "(",
                 "!",
@@ -136,6 +188,8 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
                 or following == "["
                 or word not in known_set
             ):
+                if word in known_set:
+                    ambiguous.add(position)
                 skip_bound_until = bound_end(position)
                 continue
         if word in NEUTRAL_KEYWORDS and not (expect_operand and word in known_set):
@@ -146,7 +200,7 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
                 skip_bound_until = bound_end(position)
                 expect_operand = True
                 continue
-            raise error(
+            return failed(
                 token,
                 f"expected an operator such as &, |, U or ] before '{word}'",
                 hint="between two formulas write an operator, e.g. (S | R) U D",
@@ -161,12 +215,13 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
         if word in FUNCTIONS and following == "(":
             continue
         listing = ", ".join(known) if known else "none"
-        raise error(
+        return failed(
             token,
             f"unknown property '{word}'; the environment's properties are {listing}",
             hint='bare names are properties; quote a label to pass it through, e.g. "init"',
         )
-    return "".join(replacement.get(k, token.text) for k, token in enumerate(tokens))
+    text = "".join(replacement.get(k, token.text) for k, token in enumerate(tokens))
+    return _Reading(text, None, complete, frozenset(ambiguous))
 
 
 def label_table(properties: Iterable[str]) -> list[tuple[str, str]]:
