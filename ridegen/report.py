@@ -9,6 +9,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
 
 from ridegen import __version__
 from ridegen.check.checker import PropertyResult
@@ -149,28 +151,45 @@ def _why_no_choice(result: PropertyResult, state: int, right: np.ndarray | None)
 def route(result: PropertyResult) -> tuple[list[int], float] | None:
     """The most likely path under the policy from the initial state to a target state.
 
-    Follows the most probable successor of the chosen action; stops at a target, at a state
-    where the policy makes no choice (the path formula is decided), or when a state repeats.
+    The path of largest probability (shortest in -log p) in the chain the policy induces,
+    stopping at its first target and passing only states where the policy chooses; following
+    each step's likeliest successor instead can miss it, or loop and find none.
     """
     prop = result.prop
     policy = result.policy
     if policy is None or prop.model is None or prop.right_states is None:
         return None
     mdp = prop.model.mdp
-    state = mdp.initial_state
-    path, probability, seen = [state], 1.0, {state}
-    while not prop.right_states[state] and policy[state] >= 0:
-        c = int(policy[state])
-        lo, hi = int(mdp.transition_start[c]), int(mdp.transition_start[c + 1])
-        k = lo + int(np.argmax(mdp.transition_probability[lo:hi]))
-        probability *= float(mdp.transition_probability[k])
-        state = int(mdp.transition_target[k])
-        if state in seen:
-            return None
-        seen.add(state)
-        path.append(state)
-    if not prop.right_states[state]:
+    target = prop.right_states
+    if target[mdp.initial_state]:
+        return [mdp.initial_state], 1.0
+    moving = np.flatnonzero((policy >= 0) & ~target)
+    chosen = policy[moving]
+    starts = mdp.transition_start[chosen]
+    counts = mdp.transition_start[chosen + 1] - starts
+    entries = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+    chain = sp.csr_matrix(
+        (
+            mdp.transition_probability[entries],
+            (np.repeat(moving, counts), mdp.transition_target[entries]),
+        ),
+        shape=(mdp.n_states, mdp.n_states),
+    )  # one row per moving state; repeated targets summed
+    steps = chain.copy()
+    steps.data = -np.log(np.minimum(steps.data, 1.0))  # explicit zeros (p = 1) stay edges
+    distance, previous = dijkstra(steps, indices=mdp.initial_state, return_predecessors=True)
+    reached = np.flatnonzero(target & np.isfinite(distance))
+    if reached.size == 0:
         return None
+    state = int(reached[np.argmin(distance[reached])])
+    path = [state]
+    while state != mdp.initial_state:
+        state = int(previous[state])
+        path.append(state)
+    path.reverse()
+    probability = 1.0
+    for a, b in itertools.pairwise(path):
+        probability *= float(chain[a, b])
     return path, probability
 
 

@@ -112,6 +112,35 @@ def test_ride_matches_storm_in_every_state(ride_model: Path, name: str) -> None:
     assert [Fraction(v) for v in prop["values_exact"]] == exact
 
 
+# The likeliest first step (to x=1, 0.6) leads to paths of at most 0.6 * 0.55 * 0.1; the most
+# likely path goes through x=2 (0.4). Following likeliest steps from x=1 loops at x=3.
+ROUTE_MODEL = """mdp
+module m
+  x : [0..4] init 0;
+  [go] x=0 -> 0.6:(x'=1) + 0.4:(x'=2);
+  [go] x=1 -> 0.45:(x'=4) + 0.55:(x'=3);
+  [go] x=2 -> 1:(x'=4);
+  [go] x=3 -> 0.9:(x'=3) + 0.1:(x'=4);
+  [] x=4 -> true;
+endmodule
+label "goal" = x=4;
+"""
+
+
+def test_route_is_the_most_likely_path(tmp_path: Path) -> None:
+    model = tmp_path / "route.nm"
+    model.write_text(ROUTE_MODEL)
+    data = check_json(str(model), "--prop", 'Pmax=? [ F "goal" ]')
+    prop = data["properties"][0]
+    assert prop["route"] == ["(x=0)", "(x=2)", "(x=4)"]
+    assert prop["route_probability"] == 0.4
+    # a path through x=1 and x=3 (0.6 * 0.55 * 0.1) is less likely than through x=1 (0.27)
+    model.write_text(ROUTE_MODEL.replace("0.6:(x'=1) + 0.4:(x'=2)", "0.7:(x'=1) + 0.3:(x'=2)"))
+    prop = check_json(str(model), "--prop", 'Pmax=? [ F "goal" ]')["properties"][0]
+    assert prop["route"] == ["(x=0)", "(x=1)", "(x=4)"]
+    assert abs(prop["route_probability"] - 0.7 * 0.45) < 1e-15
+
+
 def test_ride_routes_are_the_papers(ride_model: Path) -> None:
     data = check_json(str(ride_model), str(MODELS / "ride.pctl"))
     routes = {p["name"]: p["route"] for p in data["properties"]}
