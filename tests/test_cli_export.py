@@ -84,6 +84,27 @@ def test_export_explicit_writes_three_files(tmp_path: Path, suffix: str) -> None
     )
 
 
+def test_interrupted_explicit_export_leaves_the_previous_files_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Interrupted while writing the labels, the .tra and .sta already written stay unseen."""
+    import ridegen.export.explicit as explicit
+
+    for extension in (".tra", ".sta", ".lab"):
+        (tmp_path / f"ride{extension}").write_text("previous\n")
+
+    def interrupted(mdp: object) -> str:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(explicit, "_labels_text", interrupted)
+    args = ["export", str(MODELS / "ride.yaml"), "--format", "explicit", "-o"]
+    result = CliRunner().invoke(cli, [*args, str(tmp_path / "ride")])
+    assert result.exit_code == 130 and "ridegen: interrupted" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ride.lab", "ride.sta", "ride.tra"]
+    for path in tmp_path.iterdir():
+        assert path.read_text() == "previous\n", path.name
+
+
 def test_export_explicit_without_output_is_refused(tmp_path: Path) -> None:
     code, out, err = run("export", str(MODELS / "ride.yaml"), "--format", "explicit")
     assert code == 2 and out == ""

@@ -18,6 +18,7 @@ PRISM-language model.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -68,11 +69,16 @@ def probability_texts(mdp: MDP, fallback: Callable[[int, int], str] | None = Non
 
 
 def write_explicit(mdp: MDP, output: str) -> list[str]:
-    """Write BASE.tra, BASE.sta and BASE.lab; return their paths."""
+    """Write BASE.tra, BASE.sta and BASE.lab; return their paths.
+
+    All three are written to temporary files first and renamed together at the end, so an
+    interrupted export leaves the previous set whole (never a new .tra beside an old .lab).
+    """
     base = explicit_base(output)
     paths = [base + extension for extension in EXTENSIONS]
-    with open_atomic(paths[0]) as handle:
-        handle.write(f"{mdp.n_states} {mdp.n_choices} {mdp.n_transitions}\n")
+    with contextlib.ExitStack() as files:
+        tra, sta, lab = (files.enter_context(open_atomic(path)) for path in paths)
+        tra.write(f"{mdp.n_states} {mdp.n_choices} {mdp.n_transitions}\n")
         texts = probability_texts(mdp)
         targets = mdp.transition_target.tolist()
         starts = mdp.transition_start.tolist()
@@ -88,15 +94,13 @@ def write_explicit(mdp: MDP, output: str) -> list[str]:
                     for k in range(starts[c], starts[c + 1])
                 )
             if len(lines) > 1 << 14:
-                handle.write("".join(lines))
+                tra.write("".join(lines))
                 lines.clear()
-        handle.write("".join(lines))
-    with open_atomic(paths[1]) as handle:
+        tra.write("".join(lines))
         names = ",".join(v.name for v in mdp.variables) or "x"
-        handle.write(f"({names})\n")
-        handle.write("".join(f"{s}:{mdp.state_tuple(s)}\n" for s in range(mdp.n_states)))
-    with open_atomic(paths[2]) as handle:
-        handle.write(_labels_text(mdp))
+        sta.write(f"({names})\n")
+        sta.write("".join(f"{s}:{mdp.state_tuple(s)}\n" for s in range(mdp.n_states)))
+        lab.write(_labels_text(mdp))
     return paths
 
 
