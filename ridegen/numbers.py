@@ -15,9 +15,10 @@ MAX_DIGITS = 1000
 
 def unreadable(text: str) -> str | None:
     """Why a number's text is refused before it is read, or None: more than
-    :data:`MAX_DIGITS` characters (int() would stop or crawl), or a decimal exponent beyond
-    :data:`MAX_EXPONENT` (Fraction would expand 10^exponent)."""
-    if len(text) > MAX_DIGITS:
+    :data:`MAX_DIGITS` digits (int() would stop or crawl; the point, sign, exponent mark or
+    fraction bar do not count), or a decimal exponent beyond :data:`MAX_EXPONENT` (Fraction
+    would expand 10^exponent)."""
+    if len(text) > MAX_DIGITS and sum(c.isdigit() for c in text) > MAX_DIGITS:
         return f"has more than {MAX_DIGITS} digits"
     _, e, exponent = text.lower().partition("e")
     if e and abs(int(exponent)) > MAX_EXPONENT:

@@ -224,6 +224,17 @@ def test_exact_values_and_types() -> None:
     assert ex.type_of(expression("ceil(2.5)"), lambda n: ex.INT) == ex.INT
 
 
+def test_numbers_of_up_to_1000_digits_are_read() -> None:
+    """The limit counts digits: the point and the exponent's mark and sign are not digits."""
+    ones = "1" * 999
+    assert value(f"0.{ones}") == Fraction(int(ones), 10**999)
+    assert value(f"0.{ones[:998]}e-3") == Fraction(int(ones[:998]), 10**1001)
+    with pytest.raises(RidegenError, match="has more than 1000 digits"):
+        value(f"0.{ones}1")
+    with pytest.raises(RidegenError, match="has more than 1000 digits"):
+        value(f"0.{ones}e-3")
+
+
 def test_deep_expressions_do_not_recurse() -> None:
     terms = 50_000
     assert value(" + ".join(["1"] * terms)) == terms

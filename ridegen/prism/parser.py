@@ -92,7 +92,7 @@ class _ToAst(Transformer):
             value = Fraction(mantissa) * Fraction(10) ** int(exponent or 0)
             problem = outside_doubles(value)
             if problem is not None:
-                raise _refuse(token, f"the number {text} is {problem}")
+                raise _refuse(token, f"the number {abridged(text)} is {problem}")
             return ast.Literal(value, text, **_pos(token))
         value_int = int(text)
         if value_int >= INT_LIMIT:
