@@ -436,7 +436,7 @@ def diff_strategy(
     by_tuple = {mdp.state_tuple(s): s for s in range(mdp.n_states)}
     policy = solved.policy.copy()
     differing: list[int] = []
-    ambiguous = 0
+    ambiguous = shared_same = 0
     rewards = None
     if result.reward is not None:
         assert prop.reward is not None
@@ -458,7 +458,9 @@ def diff_strategy(
                 file=source.name,
             )
         if policy[state] >= 0 and mdp.action_of(int(policy[state])) == action:
-            continue  # the same action; with several such choices, ridegen's is one of them
+            # the same action; with several such choices, ridegen's (the best) is taken
+            shared_same += len(matching) > 1
+            continue
         differing.append(state)
         if len(matching) > 1:
             ambiguous += 1
@@ -492,6 +494,12 @@ def diff_strategy(
         lines.append(
             f"  {ambiguous} of them name an action that several choices share (PRISM's list "
             "cannot tell them apart): the best of those choices is taken"
+        )
+    if shared_same:
+        lines.append(
+            f"  {shared_same} listed states name the action of ridegen's choice, which several "
+            "choices share there (PRISM's list cannot tell them apart): ridegen's choice, the "
+            "best, is taken"
         )
     if infinite.any():
         lines.append(
@@ -527,6 +535,7 @@ def diff_strategy(
             }
             for s in differing
         ],
+        "same_action_shared": shared_same,
         "largest_difference": json_number(worst),
         "tolerance": tolerance,
         "agree": agree,

@@ -194,6 +194,35 @@ def reward_files(tmp_path: Path) -> tuple[str, str, str]:
     return str(model), str(props), str(results)
 
 
+SHARED_MODEL = """mdp
+module m
+  x : [0..2] init 0;
+  [] x=0 -> 0.5:(x'=1) + 0.5:(x'=2);
+  [] x=0 -> 0.9:(x'=1) + 0.1:(x'=2);
+  [a] x=0 -> (x'=2);
+  [] x>0 -> true;
+endmodule
+label "goal" = x=1;
+"""
+
+
+def test_strategy_naming_shared_unlabelled_choices_says_so(tmp_path: Path) -> None:
+    """PRISM writes an unlabelled choice as an empty action: with two such choices, its list
+    cannot say which it took; the report says that ridegen's (the best) is taken."""
+    model, props, log, strategy = (tmp_path / n for n in ("m.nm", "m.props", "m.log", "m.strat"))
+    model.write_text(SHARED_MODEL)
+    props.write_text('"p": Pmax=? [ F "goal" ];\n')
+    log.write_text("Result: 0.9 (exact floating point)\n")
+    strategy.write_text("(0)=\n")
+    args = [str(model), str(props), str(log), "--strategy", str(strategy)]
+    code, out, err = run("diff", *args)
+    assert code == 0, out + err
+    assert "0 choose another action than ridegen" in out
+    assert "1 listed states name the action of ridegen's choice, which several choices" in out
+    code, out, _ = run("diff", *args, "--json", "-")
+    assert code == 0 and json.loads(out)["strategy"]["same_action_shared"] == 1
+
+
 def test_reward_strategy_compared_by_value(tmp_path: Path) -> None:
     """Optimum: try at x=0, back at x=1 (free retry), b at x=2: 2 from x=0."""
     files = reward_files(tmp_path)
