@@ -285,7 +285,8 @@ def diff(
     """Compare ridegen's results on MODEL and PROPERTIES with PRISM's.
 
     PRISM_OUTPUT is a log PRISM printed, a file written with -exportresults (plain or CSV),
-    or use --prism to run PRISM now. Exit code 0: all agree; 1: some result differs.
+    or use --prism to run PRISM now. Exit code 0: none differs and some agree (--strict: all
+    agree); 1: otherwise.
     """
     from ridegen.check.checker import Options
     from ridegen.run import diff_files
