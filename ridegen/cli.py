@@ -198,8 +198,8 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
     type=click.Choice(["auto", "all", "none"]),
     default="auto",
     show_default=True,
-    help="Policy table: auto lists every state of small models and the states reachable "
-    "under the policy otherwise.",
+    help="Policy table: auto lists every state of models up to 100 states and the states "
+    "reachable under the policy otherwise (at most 200 rows; --json has all).",
 )
 @click.pass_context
 def check(
