@@ -205,8 +205,8 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
     type=click.Choice(["auto", "all", "none"]),
     default="auto",
     show_default=True,
-    help="Policy table: auto lists every state of small models and the states reachable "
-    "under the policy otherwise.",
+    help="Policy table: auto lists every state of models up to 100 states and the states "
+    "reachable under the policy otherwise (at most 200 rows; --json has all).",
 )
 @click.pass_context
 def check(
@@ -293,7 +293,8 @@ def diff(
     """Compare ridegen's results on MODEL and PROPERTIES with PRISM's.
 
     PRISM_OUTPUT is a log PRISM printed, a file written with -exportresults (plain or CSV),
-    or use --prism to run PRISM now. Exit code 0: all agree; 1: some result differs.
+    or use --prism to run PRISM now. Exit code 0: none differs and some agree (--strict: all
+    agree); 1: otherwise.
     """
     from ridegen.check.checker import Options
     from ridegen.run import diff_files

@@ -84,6 +84,27 @@ def test_export_explicit_writes_three_files(tmp_path: Path, suffix: str) -> None
     )
 
 
+def test_interrupted_explicit_export_leaves_the_previous_files_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Interrupted while writing the labels, the .tra and .sta already written stay unseen."""
+    import ridegen.export.explicit as explicit
+
+    for extension in (".tra", ".sta", ".lab"):
+        (tmp_path / f"ride{extension}").write_text("previous\n")
+
+    def interrupted(mdp: object) -> str:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(explicit, "_labels_text", interrupted)
+    args = ["export", str(MODELS / "ride.yaml"), "--format", "explicit", "-o"]
+    result = CliRunner().invoke(cli, [*args, str(tmp_path / "ride")])
+    assert result.exit_code == 130 and "ridegen: interrupted" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ride.lab", "ride.sta", "ride.tra"]
+    for path in tmp_path.iterdir():
+        assert path.read_text() == "previous\n", path.name
+
+
 def test_export_explicit_without_output_is_refused(tmp_path: Path) -> None:
     code, out, err = run("export", str(MODELS / "ride.yaml"), "--format", "explicit")
     assert code == 2 and out == ""
@@ -187,6 +208,38 @@ def test_good_input_through_a_real_process() -> None:
 )
 def test_spec_translates_property_names(spec: str, expected: str) -> None:
     code, out, err = run("spec", str(MODELS / "ride.yaml"), spec)
+    assert (code, err) == (0, "")
+    assert out == expected + "\n"
+
+
+OPERATOR_NAMED = """states:
+  q0:
+    properties: [F, G, X, U, W, D]
+    actions:
+      a: {q0: 1}
+initial: q0
+"""
+
+
+@pytest.mark.parametrize(
+    ("spec", "expected"),
+    [
+        ("Pmax=? [ F U D ]", 'Pmax=? [ "is_F" U "is_D" ]'),
+        ("Pmax=? [ G U<=3 D ]", 'Pmax=? [ "is_G" U<=3 "is_D" ]'),
+        ("Pmax=? [ F U (D | G) ]", 'Pmax=? [ "is_F" U ("is_D" | "is_G") ]'),
+        ("Pmax=? [ X U W ]", 'Pmax=? [ "is_X" U "is_W" ]'),
+        ("Pmax=? [ F U U D ]", 'Pmax=? [ F "is_U" U "is_D" ]'),
+        ("Pmax=? [ F U ]", 'Pmax=? [ F "is_U" ]'),
+        ("Pmax=? [ F F ]", 'Pmax=? [ F "is_F" ]'),
+        ("Pmax=? [ G !X ]", 'Pmax=? [ G !"is_X" ]'),
+    ],
+)
+def test_spec_reads_operator_names_by_their_place(spec: str, expected: str, tmp_path: Path) -> None:
+    """F, G, X before a formula are operators; U, W between two formulas too: with properties
+    named F and U, F U D is only well formed as "is_F" U "is_D"."""
+    environment = tmp_path / "operators.yaml"
+    environment.write_text(OPERATOR_NAMED)
+    code, out, err = run("spec", str(environment), spec)
     assert (code, err) == (0, "")
     assert out == expected + "\n"
 
