@@ -27,7 +27,9 @@ from check_models import (
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
 from ridegen.check.policy import (
     DIRECT_SOLVE_STATES,
+    REUSE_ADDED,
     ChainSolver,
+    added_entries,
     attractor,
     max_policy,
     maybe_system,
@@ -340,6 +342,39 @@ def test_solver_drops_an_order_that_fills_in() -> None:
     x, residual = solver.solve(rhs)
     assert residual < 1e-14
     np.testing.assert_allclose(x, ChainSolver(scrambled).solve(rhs)[0], rtol=0, atol=1e-13)
+
+
+def test_an_order_is_tried_only_where_the_pattern_stays(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Factorising in the old order costs far more than ordering afresh when the pattern has
+    changed (consensus: 4 s against 0.05 s): it is tried only within REUSE_ADDED new entries."""
+    rng = np.random.default_rng(9)
+    grid = _grid_chain(40, rng, 0.02)
+    k = grid.shape[0]
+    tried = []
+    original = ChainSolver._factor_in
+    monkeypatch.setattr(
+        ChainSolver, "_factor_in", lambda self, *a: (tried.append(1), original(self, *a))
+    )
+    shuffle = rng.permutation(k)
+    scrambled = sp.csr_array(grid[shuffle][:, shuffle])
+    assert added_entries(scrambled, grid, np.arange(k)) > REUSE_ADDED * grid.nnz
+    assert not ChainSolver(scrambled, previous=ChainSolver(grid).factoring).reused_order
+    assert tried == []
+    # a few rows of the next policy go elsewhere: within the limit, the order is reused
+    changed = np.zeros(k, dtype=bool)
+    changed[rng.choice(k, 5, replace=False)] = True
+    moved = grid.tolil()
+    for state in np.flatnonzero(changed):
+        moved[state, :] = 0
+        moved[state, (state + 7) % k] = 0.98
+    moved = sp.csr_array(moved.tocsr())
+    assert 0 < added_entries(moved, grid, np.flatnonzero(changed)) <= REUSE_ADDED * moved.nnz
+    solver = ChainSolver(moved, previous=ChainSolver(grid).factoring, changed=changed)
+    assert solver.reused_order and tried == [1]
+    rhs = rng.uniform(0.0, 0.02, k)
+    x, residual = solver.solve(rhs)
+    assert residual < 1e-14
+    np.testing.assert_allclose(x, ChainSolver(moved).solve(rhs)[0], rtol=0, atol=1e-13)
 
 
 def test_values_of_fig3_policies_against_storm() -> None:

@@ -485,11 +485,14 @@ def policy_iteration(
     factoring: Factoring | None = None
     look_ahead = True
     previous: np.ndarray | None = None
+    solved_rows: np.ndarray | None = None
     while True:
         iterations += 1
         matrix, rhs = system.chain(rows)
+        changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
-        solver = ChainSolver(matrix, previous=factoring)
+        solver = ChainSolver(matrix, previous=factoring, changed=changed)
+        solved_rows = rows
         factoring = solver.factoring
         x, solve_residual = solver.solve(rhs)
         x = np.clip(x, 0.0, 1.0)

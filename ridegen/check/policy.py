@@ -43,6 +43,12 @@ KRYLOV_ACCEPT = 10.0
 REUSE_FILL = 1.5
 """A factorisation in an earlier chain's order is kept while its fill stays within this factor."""
 
+REUSE_ADDED = 0.01
+"""An earlier chain's order is tried only where the new chain adds at most this fraction of new
+entries to the old one's pattern. Within the old pattern the fill cannot grow (no pivoting);
+beyond it, it can explode (consensus: 30 % new entries, 4 s and 1.5 GB to find 50x the fill,
+where a fresh order takes 0.05 s)."""
+
 STEPS_TOLERANCE = 1e-6
 """Target residual for the expected-steps solve behind an error bound (any value < 1 is valid)."""
 
@@ -348,6 +354,16 @@ class Factoring:
     uses_lu: bool
     ordering: np.ndarray | None
     fill: int
+    chain: sp.csr_array | None = None
+
+
+def added_entries(new: sp.csr_array, old: sp.csr_array, rows: np.ndarray) -> int:
+    """How many entries of ``new`` in ``rows`` are not in ``old``'s pattern (same shape)."""
+    a, b = new[rows], old[rows]
+    width = new.shape[1]
+    keys_a = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr)) * width + a.indices
+    keys_b = np.repeat(np.arange(b.shape[0]), np.diff(b.indptr)) * width + b.indices
+    return int(np.count_nonzero(~np.isin(keys_a, keys_b)))
 
 
 class ChainSolver:
@@ -367,6 +383,7 @@ class ChainSolver:
         matrix: sp.csr_array,
         prefer_lu: bool = False,
         previous: Factoring | None = None,
+        changed: np.ndarray | None = None,
     ) -> None:
         k = matrix.shape[0]
         self.k = k
@@ -378,7 +395,8 @@ class ChainSolver:
         self.reused_order = False
         self.name = "lu"
         prefer_lu = prefer_lu or (previous is not None and previous.uses_lu)
-        if previous is not None and previous.ordering is not None and len(previous.ordering) == k:
+        if self._may_reuse(previous, changed):
+            assert previous is not None and previous.ordering is not None
             self._factor_in(previous.ordering, previous.fill)
         elif k <= DIRECT_SOLVE_STATES or prefer_lu or thin(self.system):
             self._factor()
@@ -388,6 +406,16 @@ class ChainSolver:
                 (k, k), matvec=lambda v: v / diagonal, dtype=np.float64
             )
             self.name = "bicgstab"
+
+    def _may_reuse(self, previous: Factoring | None, changed: np.ndarray | None) -> bool:
+        """Whether the previous chain's order is worth trying (see :data:`REUSE_ADDED`)."""
+        if previous is None or previous.ordering is None or len(previous.ordering) != self.k:
+            return False
+        if previous.chain is None or previous.chain.shape != self.chain.shape:
+            return False
+        rows = np.arange(self.k) if changed is None else np.flatnonzero(changed)
+        added = added_entries(self.chain, previous.chain, rows)
+        return added <= REUSE_ADDED * max(self.chain.nnz, 1)
 
     def _factor(self) -> None:
         """Sparse LU in SuperLU's own (COLAMD) order, with partial pivoting."""
@@ -512,7 +540,7 @@ class ChainSolver:
         ordering = self.ordering
         if ordering is None and self.lu is not None:
             ordering = np.argsort(self.lu.perm_c)
-        return Factoring(self.uses_lu, ordering, self.fill)
+        return Factoring(self.uses_lu, ordering, self.fill, self.chain)
 
 
 def row_rounding(

@@ -170,11 +170,14 @@ def reachability_reward(
     sign = 1.0 if maximize else -1.0
     rounds = 0
     factoring: Factoring | None = None
+    solved_rows: np.ndarray | None = None
     while True:
         rounds += 1
         matrix, rhs = system.chain(rows)
+        changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
-        solver = ChainSolver(matrix, previous=factoring)
+        solver = ChainSolver(matrix, previous=factoring, changed=changed)
+        solved_rows = rows
         factoring = solver.factoring
         x, residual = solver.solve(rhs)
         with np.errstate(invalid="ignore"):
