@@ -574,6 +574,24 @@ def test_table_and_json_forms(reference: Path, fig3_storm: list[OurResult]) -> N
     assert first["prism"]["line"] == 48
 
 
+def test_the_longest_exact_fractions_read_are_compared_and_shown() -> None:
+    """1000 digits each side (longer ones are refused by the reader): compared exactly; the
+    table and the JSON show them in full."""
+    value = Fraction(int("7" * 1000), int("9" * 1000))
+    output = read_prism_output(
+        SourceText(
+            f'PRISM\n=====\n\nModel checking: P=? [ F "g" ]\n\nResult: {value} (exact)\n',
+            "long.log",
+        )
+    )
+    report = diff_report([OurResult(text='P=? [ F "g" ]', value=value, exact=True)], output)
+    assert report.exit_code == 0 and "equal as fractions" in report.rows[0].verdict.reason
+    assert str(value) in report.table()
+    assert json.loads(json.dumps(report.to_dict()))["rows"][0]["prism"]["value"] == str(value)
+    off = diff_report([OurResult(text='P=? [ F "g" ]', value=value + Fraction(1, 10**999))], output)
+    assert off.rows[0].verdict.status == "differ"
+
+
 def test_json_has_no_nan_or_infinity() -> None:
     output = read_prism_output(
         SourceText('PRISM\n=====\n\nModel checking: R=? [ F "g" ]\n\nResult: Infinity\n', "inf.log")

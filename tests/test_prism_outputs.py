@@ -351,6 +351,58 @@ def test_nan_value() -> None:
     assert isinstance(result.value, float) and math.isnan(result.value)
 
 
+@pytest.mark.parametrize(
+    ("printed", "column", "message"),
+    [
+        ("1e400", 9, "the number 1e400 is outside the range of doubles"),  # not Infinity
+        ("-1e400 (exact floating point)", 9, "the number -1e400 is outside the range"),
+        ("1e-400", 9, "the number 1e-400 is too small for a double: it would be 0"),  # not 0
+        ("1e400 (exact)", 9, "the number 1e400 is outside the range of doubles"),
+        ("  1e-999999 (exact)", 11, "the number 1e-999999 is outside the range of doubles"),
+        ("1e-9999999999999999999999 (exact)", 9, "is outside the range of doubles"),  # no hang
+        ("0." + "5" * 5000 + " (exact)", 9, "(5002 characters) has more than 1000 digits"),
+        ("1" * 1200 + "/3", 9, "(1202 characters) has more than 1000 digits"),
+    ],
+)
+def test_numbers_that_cannot_be_read_as_written_are_refused_where_they_are(
+    printed: str, column: int, message: str
+) -> None:
+    """Rounding them would compare another number than the file's (1e400 as Infinity);
+    expanding them would exhaust memory or Python's 4300-digit limit for int()."""
+    with pytest.raises(RidegenError) as caught:
+        results_of(block("Pmax=? [ F x=1 ]", printed))
+    assert (caught.value.line, caught.value.column) == (8, column)
+    assert message in caught.value.message
+
+
+def test_doubles_at_the_ends_of_their_range_and_long_fractions_are_read() -> None:
+    smallest, largest, fraction = results_of(
+        block("Pmax=? [ F x=1 ]", "4.9E-324"),
+        block('R=? [ F "g" ]', "1.7976931348623157E308"),
+        block("Pmax=? [ F x=1 ]", f"1/{'7' * 1000} (exact)"),
+    )
+    assert smallest.value == 5e-324 and largest.value == 1.7976931348623157e308
+    assert fraction.value == Fraction(1, int("7" * 1000))
+
+
+def test_constants_that_cannot_be_read_are_refused_at_their_value() -> None:
+    with pytest.raises(RidegenError) as caught:
+        results_of(block("P=? [ F x=1 ]", "0.5", "Model constants: K=2, N=" + "9" * 5000))
+    assert (caught.value.line, caught.value.column) == (7, 25)
+    assert "the value of the constant N, 999999999999... (5000 characters)" in str(caught.value)
+
+
+def test_the_first_position_of_each_constant_value_is_kept() -> None:
+    out = read_text(
+        "PRISM\n=====\n\n" + block("P=? [ F x=1 ]", "0.5", "Model constants: K=2,  p=0.25")
+    )
+    assert out.constant_positions == {("K", "2"): (5, 18), ("p", "0.25"): (5, 24)}
+    assert out.constant_position("p", 0.25) == (5, 24, "0.25")
+    assert out.constant_position("K", 2.0) is None  # an int constant, not a double
+    table = read_text("P=? [ F x=1 ]:\nK\tp\tResult\n2\t 0.5\t0.25\n", "t.txt")
+    assert table.constant_positions == {("K", "2"): (3, 1), ("p", "0.5"): (3, 4)}
+
+
 def test_explanation_is_kept() -> None:
     [result] = results_of(block("P=? [ F x=1 ]", "0.5 (value in the initial state)"))
     assert result.explanation == "value in the initial state"

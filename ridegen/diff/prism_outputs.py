@@ -16,17 +16,24 @@ diff can say what is missing. Result lines whose value is not a single number or
 Export-results tables (plain and CSV list forms, and PRISM's comment form) must be well formed:
 a cell that is not a PRISM value is refused with its position. Those files carry no accuracy
 claim; fractions `p/q` come only from PRISM's exact engines and count as exact.
+
+In every form, a number ridegen cannot read faithfully is refused with its position rather
+than rounded: more than 1000 digits or a decimal exponent beyond ±400 (as everywhere in
+ridegen), or a double beyond what doubles hold (`1e400` would read as Infinity, `1e-400` as 0;
+PRISM prints doubles as Java does, never so).
 """
 
 from __future__ import annotations
 
 import csv
 import re
+import sys
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Literal
 
-from ridegen.errors import SourceText
+from ridegen.errors import RidegenError, SourceText
+from ridegen.numbers import MAX_DIGITS, MAX_EXPONENT, abridged, outside_doubles, unreadable
 
 ConstantValue = int | float | bool | str
 Value = float | Fraction | bool
@@ -81,6 +88,8 @@ class PrismOutput:
     properties: list[tuple[str | None, str]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     name: str | None = None
+    constant_positions: dict[tuple[str, str], tuple[int, int]] = field(default_factory=dict)
+    """(name, value as written) -> (line, column) where PRISM's output first gives it."""
 
     def constant_values(self) -> list[dict[str, ConstantValue]]:
         """The distinct constant values PRISM used, in order: what ridegen must check too."""
@@ -89,6 +98,14 @@ class PrismOutput:
             if result.constants not in seen:
                 seen.append(dict(result.constants))
         return seen
+
+    def constant_position(self, name: str, value: ConstantValue) -> tuple[int, int, str] | None:
+        """Where the output first gives ``name`` the value ``value``: (line, column, text)."""
+        for (known, text), (line, column) in self.constant_positions.items():
+            read = _constant_value(text)
+            if known == name and type(read) is type(value) and read == value:
+                return line, column, text
+        return None
 
 
 def read_prism_output(source: SourceText) -> PrismOutput:
@@ -147,6 +164,9 @@ class _Parsed:
     relative_error: float | None = None
     confidence: float | None = None
     explanation: str | None = None
+    problem: tuple[str, str, str] | None = None
+    """The number, why it cannot be read as written and a hint (value is then None): the
+    caller, which knows the position, refuses it."""
 
 
 def _number(text: str, exact: bool) -> float | Fraction:
@@ -155,6 +175,38 @@ def _number(text: str, exact: bool) -> float | Fraction:
     if text in ("Infinity", "-Infinity", "NaN"):
         return float(text.replace("Infinity", "inf").replace("NaN", "nan"))
     return Fraction(text) if exact else float(text)
+
+
+_UNREADABLE_HINT = (
+    f"ridegen reads numbers of at most {MAX_DIGITS} digits, with exponents within ±{MAX_EXPONENT}"
+)
+_DOUBLES_HINT = "PRISM prints doubles as Java does, from 4.9E-324 to 1.8E308"
+
+
+def _number_problem(word: str, exact: bool) -> tuple[str, str] | None:
+    """Why a number cannot be read as written, and a hint; or None. Too many digits or too
+    large an exponent to expand (:func:`unreadable`), or, unless exact, beyond doubles; an
+    exact value beyond the largest double could not be compared in doubles either."""
+    if word in ("Infinity", "-Infinity", "NaN"):
+        return None
+    for part in word.lstrip("-").split("/"):
+        why = unreadable(part)
+        if why is not None:
+            return why, _UNREADABLE_HINT
+    value = Fraction(word)
+    if exact:
+        if abs(value) > sys.float_info.max:
+            return "is outside the range of doubles", _DOUBLES_HINT
+        return None
+    beyond = outside_doubles(value)
+    return None if beyond is None else (f"is {beyond}", _DOUBLES_HINT)
+
+
+def _problem_error(source: SourceText, parsed: _Parsed, line: int, column: int) -> RidegenError:
+    """The error for a result whose number cannot be read as written (at line, column)."""
+    assert parsed.problem is not None
+    word, why, hint = parsed.problem
+    return source.error(f"the number {abridged(word)} {why}", line, column, hint)
 
 
 def _parse_value(text: str) -> _Parsed | None:
@@ -196,6 +248,9 @@ def _parse_value(text: str) -> _Parsed | None:
     exact = accuracy == "exact" or "/" in word
     if exact and accuracy == "unstated":
         accuracy = "exact"
+    problem = _number_problem(word, exact)
+    if problem is not None:
+        return _Parsed(None, exact, accuracy, problem=(word, *problem))
     return _Parsed(
         _number(word, exact),
         exact,
@@ -211,20 +266,47 @@ def _constant_value(text: str) -> ConstantValue:
     text = text.strip()
     if text in ("true", "false"):
         return text == "true"
+    if not _NUMBER_RE.match(text) or unreadable(text) is not None:
+        return text  # too long a number is refused by _read_constant, which knows where
     if re.fullmatch(r"-?\d+", text):
         return int(text)
+    return float(text)
+
+
+def _read_constant(
+    out: PrismOutput, source: SourceText, name: str, text: str, line: int, columns: tuple[int, int]
+) -> ConstantValue:
+    """One constant's value; ``columns`` are those of its name (kept for later errors about
+    the constant) and of its value. A number that cannot be read as written is refused."""
+    value_column = columns[1] + len(text) - len(text.lstrip())
+    text = text.strip()
+    problem = None
     if _NUMBER_RE.match(text):
-        return float(text)
-    return text
+        problem = _number_problem(text, exact=bool(re.fullmatch(r"-?\d+", text)))
+    if problem is not None:
+        why, hint = problem
+        raise source.error(
+            f"the value of the constant {name}, {abridged(text)}, {why}", line, value_column, hint
+        )
+    out.constant_positions.setdefault((name, text), (line, columns[0]))
+    return _constant_value(text)
 
 
-def _parse_constants(text: str) -> dict[str, ConstantValue]:
-    """`K=2,N=3` (PRISM's Values.toString) as a dict."""
+def _parse_constants(
+    text: str, out: PrismOutput, source: SourceText, line: int, offset: int
+) -> dict[str, ConstantValue]:
+    """`K=2,N=3` (PRISM's Values.toString) as a dict; ``offset`` is the 0-based column of
+    ``text`` in its line."""
     constants: dict[str, ConstantValue] = {}
+    start = 0
     for part in text.split(","):
-        name, sep, value = part.partition("=")
-        if sep and name.strip():
-            constants[name.strip()] = _constant_value(value)
+        written, sep, value = part.partition("=")
+        name = written.strip()
+        if sep and name:
+            at = offset + start
+            columns = (at + len(written) - len(written.lstrip()) + 1, at + len(written) + 2)
+            constants[name] = _read_constant(out, source, name, value, line, columns)
+        start += len(part) + 1
     return constants
 
 
@@ -320,7 +402,9 @@ def _read_log(lines: list[str], source: SourceText) -> PrismOutput:
             block = _Block(number, name, prop)
         elif text.startswith(("Model constants: ", "Property constants: ")):
             if block is not None:
-                block.constants.update(_parse_constants(text.split(":", 1)[1]))
+                offset = len(line) - len(line.lstrip()) + text.index(":") + 1
+                given = text.split(":", 1)[1]
+                block.constants.update(_parse_constants(given, out, source, number, offset))
         elif text.startswith("Building model"):
             if block is not None:
                 block.building = True
@@ -336,6 +420,10 @@ def _read_log(lines: list[str], source: SourceText) -> PrismOutput:
         elif text.startswith("Result: "):
             raw = text[len("Result: ") :]
             parsed = _parse_value(raw)
+            if parsed is not None and parsed.problem is not None:
+                indent = len(line) - len(line.lstrip()) + len("Result: ")
+                column = indent + len(raw) - len(raw.lstrip()) + 1
+                raise _problem_error(source, parsed, number, column)
             if block is None or block.done:
                 block = _Block(number, None, None)
             out.results.append(
@@ -467,7 +555,7 @@ def _read_results_table(lines: list[str], source: SourceText) -> PrismOutput:
         rows = 0
         while index < len(lines) and lines[index].strip():
             out.results.append(
-                _read_row(lines[index], index + 1, names, separator, name, text, source)
+                _read_row(lines[index], index + 1, names, separator, name, text, source, out)
             )
             rows += 1
             index += 1
@@ -494,6 +582,7 @@ def _read_row(
     name: str | None,
     text: str | None,
     source: SourceText,
+    out: PrismOutput,
 ) -> PrismResult:
     fields = line.strip().split(separator, len(names)) if names else [line.strip()]
     if len(fields) != len(names) + 1:
@@ -503,10 +592,18 @@ def _read_row(
             line=number,
             column=1,
         )
-    constants = {n: _constant_value(v) for n, v in zip(names, fields[:-1], strict=True)}
+    indent = len(line) - len(line.lstrip())
+    constants: dict[str, ConstantValue] = {}
+    start = indent
+    for constant, value in zip(names, fields[:-1], strict=True):
+        column = start + len(value) - len(value.lstrip()) + 1
+        constants[constant] = _read_constant(
+            out, source, constant, value, number, (column, start + 1)
+        )
+        start += len(value) + len(separator)
     cell = fields[-1].strip()
     prefix = separator.join(fields[:-1]) + separator if names else ""
-    column = len(line) - len(line.lstrip()) + len(prefix) + 1
+    column = indent + len(prefix) + 1
     base = {
         "name": name,
         "text": text,
@@ -529,6 +626,8 @@ def _read_row(
             **base, value=None, exact=False, accuracy="unstated", error=None, incomplete=True
         )
     parsed = _parse_value(cell)
+    if parsed is not None and parsed.problem is not None:
+        raise _problem_error(source, parsed, number, column)
     if parsed is None or "(" in cell:
         raise source.error(
             f"'{cell}' is not a PRISM result value (expected a number, a fraction p/q, "
@@ -560,7 +659,9 @@ def _read_results_comment(lines: list[str], source: SourceText) -> PrismOutput:
             continue
         match = _COMMENT_RE.match(text)
         if match is not None:
-            constants = _parse_constants(match.group("constants") or "")
+            offset = len(line) - len(line.lstrip()) + max(match.start("constants"), 0)
+            given = match.group("constants") or ""
+            constants = _parse_constants(given, out, source, number, offset)
             pending.append((number, constants, match.group("value").strip()))
         elif text.startswith("//"):
             continue
@@ -597,12 +698,15 @@ def _comment_result(
         error = cell.split(":", 1)[1].strip() if ":" in cell else cell
         return PrismResult(**base, value=None, exact=False, accuracy="unstated", error=error)
     parsed = _parse_value(cell)
+    column = source.lines[number - 1].find(cell) + 1
+    if parsed is not None and parsed.problem is not None:
+        raise _problem_error(source, parsed, number, column)
     if parsed is None:
         raise source.error(
             f"'{cell}' is not a PRISM result value (expected a number, a fraction p/q, "
             "true/false, Infinity, NaN or an Error: message)",
             line=number,
-            column=source.lines[number - 1].find(cell) + 1,
+            column=column,
         )
     return PrismResult(
         **base, value=parsed.value, exact=parsed.exact, accuracy=parsed.accuracy, error=None
