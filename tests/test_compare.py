@@ -216,6 +216,22 @@ def test_relative_error_is_used_when_no_absolute_error_is_given() -> None:
     assert not compare_value(100.011, result, precision=0.0).agree
 
 
+@pytest.mark.parametrize("stated", [math.nan, math.inf, -5.0])
+def test_an_error_that_is_not_a_bound_falls_back_to_the_relative_error_or_the_default(
+    stated: float,
+) -> None:
+    """PRISM prints `rel err NaN` or `Infinity` beside a value of 0; an E of NaN, Infinity or
+    below 0 bounds nothing (an infinite one would make any value agree): the relative error
+    PRISM states is used where it is one, else the default 1e-5 relative."""
+    relative = prism(0.5, "estimated", error_estimate=stated, relative_error=1e-3)
+    assert compare_value(0.5004, relative, precision=0.0).agree
+    assert not compare_value(0.5006, relative, precision=0.0).agree
+    neither = prism(0.5, "estimated", error_estimate=stated, relative_error=math.nan)
+    assert compare_value(0.5 + 4e-6, neither, precision=0.0).agree
+    far = compare_value(0.5 + 6e-6, neither, precision=0.0)
+    assert far.status == "differ" and "is not a bound" in far.reason and "default" in far.reason
+
+
 def test_prism3_results_without_claim_use_the_default_relative_tolerance() -> None:
     assert compare_value(0.56 * (1 + 0.9e-5), prism(0.56), precision=0.0).agree
     assert not compare_value(0.56 * (1 + 1.1e-5), prism(0.56), precision=0.0).agree
@@ -601,3 +617,18 @@ def test_json_has_no_nan_or_infinity() -> None:
     json.dumps(data, allow_nan=False)
     assert data["rows"][0]["prism"]["value"] == "Infinity"
     assert report.exit_code == 0
+
+
+def test_json_has_no_nan_or_infinity_in_prisms_claims() -> None:
+    output = read_prism_output(
+        SourceText(
+            'PRISM\n=====\n\nModel checking: P=? [ F "g" ]\n\n'
+            "Result: 0.0 (+/- Infinity estimated; rel err NaN)\n",
+            "claims.log",
+        )
+    )
+    data = diff_report([OurResult(text='P=? [ F "g" ]', value=Fraction(0))], output).to_dict()
+    json.dumps(data, allow_nan=False)
+    claims = data["rows"][0]["prism"]
+    assert (claims["error_estimate"], claims["relative_error"]) == ("Infinity", "NaN")
+    assert data["rows"][0]["verdict"] == "agree"

@@ -18,7 +18,9 @@ The tolerance honours what PRISM claims about each value:
   graph precomputation): within PRISM's own floating-point allowance, 1e-12 absolute.
 * ``(+/- E ...)``: within E. PRISM's *estimated* E is ten times the last change of its value
   iteration, not a guaranteed bound: a value outside it is reported as a difference, with that
-  explanation, and ``--tol`` can override it.
+  explanation, and ``--tol`` can override it. Where E is not a usable bound (NaN, infinite or
+  negative) the relative error PRISM states is used, else the default below: an infinite E
+  would make any value agree.
 * no claim (PRISM 3.x logs, -exportresults files): 1e-5 relative, PRISM's own default error
   bound (ten times its default termination epsilon 1e-6), plus 1e-12 absolute.
 
@@ -609,12 +611,18 @@ def _prism_allowance(theirs: PrismResult, tol: float | None, magnitude: float) -
     if theirs.accuracy == "exact floating point":
         return FLOATING_POINT_ERROR, "PRISM's floating-point error (exact floating point)"
     if theirs.accuracy in ("bounded", "estimated", "probabilistic"):
-        if theirs.error_estimate is not None:
+        if _usable(theirs.error_estimate):
             error = theirs.error_estimate
-        elif theirs.relative_error is not None:
+        elif _usable(theirs.relative_error) and _usable(theirs.relative_error * magnitude):
             error = theirs.relative_error * magnitude
         else:
-            error = UNSTATED_RELATIVE_ERROR * magnitude
+            stated = theirs.error_estimate
+            shown = "none" if stated is None else f"±{_describe_value(stated)}"
+            allowance = UNSTATED_RELATIVE_ERROR * magnitude + FLOATING_POINT_ERROR
+            return allowance, (
+                f"the default ±{UNSTATED_RELATIVE_ERROR:g} relative (PRISM's stated error, "
+                f"{shown}, is not a bound)"
+            )
         word = {"bounded": "bound", "estimated": "estimated error", "probabilistic": "error"}
         return error, f"PRISM's {word[theirs.accuracy]} ±{_short(error)}"
     allowance = UNSTATED_RELATIVE_ERROR * magnitude + FLOATING_POINT_ERROR
@@ -622,6 +630,11 @@ def _prism_allowance(theirs: PrismResult, tol: float | None, magnitude: float) -
         allowance,
         f"the default ±{UNSTATED_RELATIVE_ERROR:g} relative (PRISM states no accuracy)",
     )
+
+
+def _usable(error: float | None) -> bool:
+    """An error PRISM states can bound a difference: a finite number >= 0."""
+    return error is not None and math.isfinite(error) and error >= 0
 
 
 def _agree_reason(theirs: PrismResult, difference: Fraction, basis: str, our_part: float) -> str:
@@ -847,8 +860,8 @@ def _row_dict(row: DiffRow) -> dict[str, Any]:
             "raw": theirs.raw,
             "accuracy": theirs.accuracy,
             "exact": theirs.exact,
-            "error_estimate": theirs.error_estimate,
-            "relative_error": theirs.relative_error,
+            "error_estimate": _json_number(theirs.error_estimate),
+            "relative_error": _json_number(theirs.relative_error),
             "error": theirs.error,
             "incomplete": theirs.incomplete,
             "line": theirs.line,
