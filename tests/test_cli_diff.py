@@ -107,6 +107,19 @@ def test_an_altered_log_differs(tmp_path: Path) -> None:
     assert "0.57" in line and line.rstrip().endswith("DIFFERS")
 
 
+def test_a_property_nested_thousands_deep_is_not_compared_and_nothing_crashes(
+    tmp_path: Path,
+) -> None:
+    deep = "Pmax=? [ " + "!" * 4000 + '"R3" U "R2" ]'
+    text = (LOGS / "fig3.default.log").read_text()
+    altered = tmp_path / "deep.log"
+    altered.write_text(text.replace('"reach": Pmax=? [ !"R3" U "R2" ]', f'"reach": {deep}'))
+    code, out, err = run("diff", *FIG3, str(altered))
+    assert code == 0 and "internal error" not in err, out + err
+    line = next(line for line in out.splitlines() if line.startswith("reach "))
+    assert line.endswith("not compared") and "same name, but PRISM checked" in out
+
+
 def test_json_output() -> None:
     found = rows(*FIG3, str(LOGS / "fig3.default.log"))
     assert found["__exit__"]["code"] == 0

@@ -130,6 +130,18 @@ def test_normalising_twice_changes_nothing(text: str) -> None:
         assert normalise_property(key) == key
 
 
+def test_properties_nested_beyond_the_recursion_limit_fall_back_to_their_tokens() -> None:
+    """Lark parses them (LALR needs no recursion), but printing the tree back recurses once
+    per level: a RecursionError was an internal error of `ridegen diff`."""
+    deep = "Pmax=? [ " + "!" * 5000 + '"R3" U "R2" ]'
+    key = normalise_property(deep)
+    assert key.startswith("~ ")
+    assert key == normalise_property(deep.replace(" U ", "  U  "))
+    assert key != normalise_property("Pmax=? [ " + "!" * 4999 + '"R3" U "R2" ]')
+    sums = "P=? [ F " + "x+" * 20000 + "x > 2 ]"
+    assert normalise_property(sums) == normalise_property(sums.replace("+", " + "))
+
+
 def test_a_number_beyond_doubles_is_kept_as_written() -> None:
     """Not expanded to an exact fraction of 10^99999999 (which would take minutes)."""
     assert normalise_property('P>=1E-99999999 [ F "a" ]') == 'P>=1e-99999999 [ F "a" ]'

@@ -401,14 +401,15 @@ def normalise_property(text: str) -> str:
     printed back with single spaces, only the parentheses PRISM needs (`&`, `|`, `+`, `*` taken
     as associative), `Pmax=?` for `P max =?`, and numbers as exact fractions (`0.50` = `0.5`).
     Text the grammar does not cover falls back to its tokens joined by single spaces, so it
-    still matches the same text spelled with other spacing.
+    still matches the same text spelled with other spacing; so does text nested deeper than
+    Python's recursion limit lets the printer walk (`!!!...` or `(((...` by the thousand).
     """
     body = _NAME_PREFIX_RE.sub("", text, count=1).strip().rstrip(";").strip()
     try:
         tree = _parser().parse(body)
         level_text = _Canonical().transform(tree)
         return level_text[1] if isinstance(level_text, tuple) else str(level_text)
-    except LarkError:
+    except (LarkError, RecursionError):
         return "~ " + " ".join(_TOKEN_RE.findall(body))
 
 
