@@ -27,6 +27,7 @@ from ridegen.prism.explicit import is_explicit, load_explicit
 
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput
+    from ridegen.diff.prism_outputs import ConstantValue
 from ridegen.report import json_number, json_report, strategy_text, text_report
 
 _CONSTANT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
@@ -279,7 +280,10 @@ def diff_files(
     for prism_constants in output.constant_values() or [{}]:
         values = {name: vs[0] for name, vs in given.items() if len(vs) == 1}
         values.update({k: _constant_text(v) for k, v in prism_constants.items()})
-        model, properties = build_run(load, sources, values)
+        try:
+            model, properties = build_run(load, sources, values)
+        except RidegenError as e:
+            raise _prism_constant_error(e, output, log, prism_constants) from None
         chosen = select(properties, wanted) if wanted else _checked_by_prism(properties, output)
         results = check_properties(chosen, options)
         runs.append(Run(values, model, results))
@@ -315,6 +319,35 @@ def diff_files(
         for line in strategy_lines:
             click.echo(line)
     return code
+
+
+def _prism_constant_error(
+    error: RidegenError,
+    output: PrismOutput,
+    log: SourceText,
+    constants: dict[str, ConstantValue],
+) -> RidegenError:
+    """An error about a constant whose value PRISM's output gave: the builder words it as one
+    about --const, which the user did not give, so it is said again at the output's line that
+    gives the value (with the model's position, if the error had one)."""
+    for name, value in constants.items():
+        prefix = f"--const {name}"
+        if error.file != prefix and not error.message.startswith((prefix + "=", prefix + ":")):
+            continue
+        position = output.constant_position(name, value)
+        line, column, text = position if position else (None, None, _constant_text(value))
+        reason = error.message
+        if reason.startswith(prefix):
+            reason = reason.split(": ", 1)[-1]
+        if error.line is not None and error.file != prefix:
+            reason += f" (at {error.file}:{error.line})"
+        return log.error(
+            f"PRISM's output gives the constant {name}={text}: {reason}",
+            line=line,
+            column=column,
+            hint="PRISM's output must come from the same model and properties files",
+        )
+    return error
 
 
 def _checked_by_prism(properties: list[Property], output: PrismOutput) -> list[Property]:

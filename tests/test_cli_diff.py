@@ -193,6 +193,45 @@ def test_bad_inputs() -> None:
     assert code == 2 and "--tol" in err
 
 
+def test_a_constant_prism_gives_that_does_not_fit_is_refused_where_prism_gives_it(
+    tmp_path: Path,
+) -> None:
+    """The builder says --const K=...; the user gave no --const, PRISM's output did."""
+    text = (LOGS / "fig3.default.log").read_text()
+    header = 'Model checking: "reach": Pmax=? [ !"R3" U "R2" ]\n'
+    unknown = tmp_path / "unknown.log"
+    unknown.write_text(text.replace(header, header + "Model constants: K=3\n"))
+    code, _, err = run("diff", *FIG3, str(unknown))
+    assert code == 2, err
+    assert err.startswith(
+        f"{unknown}:31:18: error: PRISM's output gives the constant K=3: the model declares "
+        "no constant K\n"
+    ), err
+    table = tmp_path / "unknown.txt"
+    table.write_text('"reach": Pmax=? [ !"R3" U "R2" ]:\nK\tResult\n2\t0.56\n')
+    code, _, err = run("diff", *FIG3, str(table))
+    assert code == 2 and err.startswith(
+        f"{table}:3:1: error: PRISM's output gives the constant K=2"
+    )
+    consensus = (LOGS / "consensus.2.K2.log").read_text()
+    for given, message in [
+        ("K=2.5", "K=2.5: type error: constant K is declared int, found a double"),
+        ("K=0x2", "K=0x2: syntax error: found the name 'x2'"),
+        ("N=2", f"N=2: constant N already has a value in the model (at {CONSENSUS[0]}:7)"),
+    ]:
+        altered = tmp_path / "altered.log"
+        altered.write_text(consensus.replace("Model constants: K=2", f"Model constants: {given}"))
+        code, _, err = run("diff", *CONSENSUS, str(altered))
+        assert code == 2, err
+        assert err.startswith(
+            f"{altered}:31:18: error: PRISM's output gives the constant {message}"
+        )
+        assert "--const" not in err.splitlines()[0] and "same model and properties" in err
+    # a --const the user gave is still named as such
+    code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--const", "K=2")
+    assert code == 2 and "--const K=2: the model declares no constant K" in err
+
+
 REWARD_MODEL = ZERO_LOOP.replace("  [] x=2 -> (x'=3);\n", "  [a] x=2 -> (x'=0);\n"
                                  "  [a] x=2 -> (x'=1);\n  [b] x=2 -> (x'=3);\n")  # fmt: skip
 
