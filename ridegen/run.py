@@ -433,6 +433,15 @@ def _best_choice(
     return choices[int(np.argmax(ahead) if maximize else np.argmin(ahead))]
 
 
+def _strategy_state(text: str, by_tuple: dict[str, int], n_states: int) -> int | None:
+    """The state a strategy entry names: its values `(1,0)`, or in the older form its index
+    in PRISM's state list, which ridegen numbers the same way (sorted by value)."""
+    if re.fullmatch(r"[0-9]{1,18}", text):
+        index = int(text)
+        return index if index < n_states else None
+    return by_tuple.get(text.replace(" ", ""))
+
+
 def diff_strategy(
     runs: list[Run], strategy_file: str, wanted: Sequence[str]
 ) -> tuple[int, list[str], dict]:
@@ -475,20 +484,34 @@ def diff_strategy(
         assert prop.reward is not None
         state_rewards, action_rewards = prop.model.rewards[prop.reward]
         rewards = choice_rewards(mdp, state_rewards, action_rewards)
-    for state_text, action in output.strategy:
-        state = by_tuple.get(state_text.replace(" ", ""))
+    listed: dict[int, int] = {}
+    for (state_text, action), (line, state_column, action_column) in zip(
+        output.strategy, output.strategy_positions, strict=True
+    ):
+        state = _strategy_state(state_text, by_tuple, mdp.n_states)
         if state is None:
-            raise RidegenError(
+            raise source.error(
                 f"PRISM's strategy names the state {state_text}, which the model does not have",
-                file=source.name,
+                line=line,
+                column=state_column,
                 hint="the strategy must come from the same model and constants",
             )
+        if state in listed:
+            raise source.error(
+                f"PRISM's strategy lists the state {state_text} twice (first on line "
+                f"{listed[state]})",
+                line=line,
+                column=state_column,
+                hint="PRISM writes one action per state: the file was edited or joined",
+            )
+        listed[state] = line
         matching = [c for c in mdp.choices_of(state) if mdp.action_of(c) == action]
         if not matching:
             offered = ", ".join(sorted({mdp.action_of(c) for c in mdp.choices_of(state)}))
-            raise RidegenError(
+            raise source.error(
                 f"PRISM's strategy chooses {action} in state {state_text}, which offers {offered}",
-                file=source.name,
+                line=line,
+                column=action_column,
             )
         if policy[state] >= 0 and mdp.action_of(int(policy[state])) == action:
             continue  # the same action; with several such choices, ridegen's is one of them

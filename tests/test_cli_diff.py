@@ -144,6 +144,48 @@ def test_strategy_with_another_optimal_tie_and_a_bad_one(tmp_path: Path) -> None
     assert "DIFFER" in out
 
 
+def test_strategy_errors_name_their_line_and_column(tmp_path: Path) -> None:
+    strategy = tmp_path / "bad.strat"
+    for text, where, message in [
+        ("(0)=a1\n  (9)=a3\n", "2:3", "names the state (9), which the model does not have"),
+        ("(0)=a1\n(1)=  zz\n", "2:7", "chooses zz in state (1), which offers a2, a3, a4"),
+        ("(0)=a1\n(1)=a2\n(1)=a3\n", "3:1", "lists the state (1) twice (first on line 2)"),
+        ("0:a1\n7:a3\n", "2:1", "names the state 7, which the model does not have"),
+    ]:
+        strategy.write_text(text)
+        code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                           "--strategy", str(strategy))  # fmt: skip
+        assert code == 2, err
+        assert err.startswith(f"{strategy}:{where}: error: PRISM's strategy {message}\n"), err
+
+
+def test_a_strategy_listing_a_state_twice_is_refused_whatever_the_order(tmp_path: Path) -> None:
+    """Before, the last entry won: (1)=a2 then (1)=a3 agreed, (1)=a3 then (1)=a2 differed,
+    and a3 was counted as 'another action than ridegen' because a2 came first."""
+    for text in ("(0)=a1\n(1)=a2\n(1)=a3\n", "(0)=a1\n(1)=a3\n(1)=a2\n"):
+        strategy = tmp_path / "twice.strat"
+        strategy.write_text(text)
+        code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                           "--strategy", str(strategy))  # fmt: skip
+        assert code == 2 and "lists the state (1) twice (first on line 2)" in err, err
+
+
+def test_older_strategy_form_names_states_by_index(tmp_path: Path) -> None:
+    """`3:a` lists a state by its index in PRISM's state list, which ridegen numbers the same
+    way (sorted by value); it was read but then refused as an unknown state."""
+    same = tmp_path / "old.strat"
+    same.write_text("0:a1\n1:a3\n")
+    code, out, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                         "--strategy", str(same))  # fmt: skip
+    assert code == 0, out + err
+    assert "0 choose another action than ridegen" in out and "agree in every state" in out
+    worse = tmp_path / "worse.strat"
+    worse.write_text("0=a1\n1=a2\n")
+    code, out, _ = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                       "--strategy", str(worse))  # fmt: skip
+    assert code == 1 and "(q=1): PRISM a2, ridegen a3" in out, out
+
+
 def fake_prism(tmp_path: Path, log: Path) -> Path:
     """A stand-in for PRISM's launcher: prints a stored log, records its arguments."""
     script = tmp_path / "prism"

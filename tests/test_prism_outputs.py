@@ -212,6 +212,7 @@ def test_fig3_strategy(reference: Path) -> None:
     out = read(logs(reference) / "fig3.strat.txt")
     assert out.kind == "strategy"
     assert out.strategy == [("(0)", "a1"), ("(1)", "a3")]
+    assert out.strategy_positions == [(1, 1, 5), (2, 1, 5)]
     assert out.results == []
 
 
@@ -596,6 +597,12 @@ def test_results_comment_form() -> None:
 def test_older_and_multi_variable_strategy_forms(text: str, entries: list[tuple[str, str]]) -> None:
     out = read_text(text, "strat.txt")
     assert out.kind == "strategy" and out.strategy == entries
+    assert len(out.strategy_positions) == len(entries)
+
+
+def test_strategy_positions_point_at_the_state_and_the_action() -> None:
+    out = read_text("  (0,true)=  go\n\n3:a\n", "strat.txt")
+    assert out.strategy_positions == [(1, 3, 14), (3, 1, 3)]
 
 
 # --------------------------------------------------------------------------------------------

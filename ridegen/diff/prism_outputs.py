@@ -88,6 +88,8 @@ class PrismOutput:
     properties: list[tuple[str | None, str]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     name: str | None = None
+    strategy_positions: list[tuple[int, int, int]] = field(default_factory=list)
+    """(line, column of the state, column of the action) of each strategy entry."""
     constant_positions: dict[tuple[str, str], tuple[int, int]] = field(default_factory=dict)
     """(name, value as written) -> (line, column) where PRISM's output first gives it."""
 
@@ -718,6 +720,7 @@ def _comment_result(
 
 _STRATEGY_RE = re.compile(r"^(\([^()]*\))=(.*)$")
 _STRATEGY_OLD_RE = re.compile(r"^(\d+)[=:](.*)$")
+"""The older form names states by their index in PRISM's state list (sorted by value)."""
 
 
 def _read_strategy(lines: list[str], source: SourceText) -> PrismOutput:
@@ -734,4 +737,7 @@ def _read_strategy(lines: list[str], source: SourceText) -> PrismOutput:
                 column=len(line) - len(line.lstrip()) + 1,
             )
         out.strategy.append((match.group(1), match.group(2).strip()))
+        indent = len(line) - len(line.lstrip())
+        action = match.start(2) + len(match.group(2)) - len(match.group(2).lstrip())
+        out.strategy_positions.append((number, indent + 1, indent + action + 1))
     return out
