@@ -27,6 +27,7 @@ from ridegen.prism.explicit import is_explicit, load_explicit
 
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput
+    from ridegen.diff.prism_outputs import ConstantValue
 from ridegen.report import json_number, json_report, policy_dot, strategy_text, text_report
 
 _CONSTANT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
@@ -289,7 +290,10 @@ def diff_files(
     for prism_constants in output.constant_values() or [{}]:
         values = {name: vs[0] for name, vs in given.items() if len(vs) == 1}
         values.update({k: _constant_text(v) for k, v in prism_constants.items()})
-        model, properties = build_run(load, sources, values)
+        try:
+            model, properties = build_run(load, sources, values)
+        except RidegenError as e:
+            raise _prism_constant_error(e, output, log, prism_constants) from None
         chosen = select(properties, wanted) if wanted else _checked_by_prism(properties, output)
         results = check_properties(chosen, options)
         runs.append(Run(values, model, results))
@@ -325,6 +329,35 @@ def diff_files(
         for line in strategy_lines:
             click.echo(line)
     return code
+
+
+def _prism_constant_error(
+    error: RidegenError,
+    output: PrismOutput,
+    log: SourceText,
+    constants: dict[str, ConstantValue],
+) -> RidegenError:
+    """An error about a constant whose value PRISM's output gave: the builder words it as one
+    about --const, which the user did not give, so it is said again at the output's line that
+    gives the value (with the model's position, if the error had one)."""
+    for name, value in constants.items():
+        prefix = f"--const {name}"
+        if error.file != prefix and not error.message.startswith((prefix + "=", prefix + ":")):
+            continue
+        position = output.constant_position(name, value)
+        line, column, text = position if position else (None, None, _constant_text(value))
+        reason = error.message
+        if reason.startswith(prefix):
+            reason = reason.split(": ", 1)[-1]
+        if error.line is not None and error.file != prefix:
+            reason += f" (at {error.file}:{error.line})"
+        return log.error(
+            f"PRISM's output gives the constant {name}={text}: {reason}",
+            line=line,
+            column=column,
+            hint="PRISM's output must come from the same model and properties files",
+        )
+    return error
 
 
 def _checked_by_prism(properties: list[Property], output: PrismOutput) -> list[Property]:
@@ -410,6 +443,15 @@ def _best_choice(
     return choices[int(np.argmax(ahead) if maximize else np.argmin(ahead))]
 
 
+def _strategy_state(text: str, by_tuple: dict[str, int], n_states: int) -> int | None:
+    """The state a strategy entry names: its values `(1,0)`, or in the older form its index
+    in PRISM's state list, which ridegen numbers the same way (sorted by value)."""
+    if re.fullmatch(r"[0-9]{1,18}", text):
+        index = int(text)
+        return index if index < n_states else None
+    return by_tuple.get(text.replace(" ", ""))
+
+
 def diff_strategy(
     runs: list[Run], strategy_file: str, wanted: Sequence[str]
 ) -> tuple[int, list[str], dict]:
@@ -452,20 +494,34 @@ def diff_strategy(
         assert prop.reward is not None
         state_rewards, action_rewards = prop.model.rewards[prop.reward]
         rewards = choice_rewards(mdp, state_rewards, action_rewards)
-    for state_text, action in output.strategy:
-        state = by_tuple.get(state_text.replace(" ", ""))
+    listed: dict[int, int] = {}
+    for (state_text, action), (line, state_column, action_column) in zip(
+        output.strategy, output.strategy_positions, strict=True
+    ):
+        state = _strategy_state(state_text, by_tuple, mdp.n_states)
         if state is None:
-            raise RidegenError(
+            raise source.error(
                 f"PRISM's strategy names the state {state_text}, which the model does not have",
-                file=source.name,
+                line=line,
+                column=state_column,
                 hint="the strategy must come from the same model and constants",
             )
+        if state in listed:
+            raise source.error(
+                f"PRISM's strategy lists the state {state_text} twice (first on line "
+                f"{listed[state]})",
+                line=line,
+                column=state_column,
+                hint="PRISM writes one action per state: the file was edited or joined",
+            )
+        listed[state] = line
         matching = [c for c in mdp.choices_of(state) if mdp.action_of(c) == action]
         if not matching:
             offered = ", ".join(sorted({mdp.action_of(c) for c in mdp.choices_of(state)}))
-            raise RidegenError(
+            raise source.error(
                 f"PRISM's strategy chooses {action} in state {state_text}, which offers {offered}",
-                file=source.name,
+                line=line,
+                column=action_column,
             )
         if policy[state] >= 0 and mdp.action_of(int(policy[state])) == action:
             # the same action; with several such choices, ridegen's (the best) is taken

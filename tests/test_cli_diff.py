@@ -107,6 +107,19 @@ def test_an_altered_log_differs(tmp_path: Path) -> None:
     assert "0.57" in line and line.rstrip().endswith("DIFFERS")
 
 
+def test_a_property_nested_thousands_deep_is_not_compared_and_nothing_crashes(
+    tmp_path: Path,
+) -> None:
+    deep = "Pmax=? [ " + "!" * 4000 + '"R3" U "R2" ]'
+    text = (LOGS / "fig3.default.log").read_text()
+    altered = tmp_path / "deep.log"
+    altered.write_text(text.replace('"reach": Pmax=? [ !"R3" U "R2" ]', f'"reach": {deep}'))
+    code, out, err = run("diff", *FIG3, str(altered))
+    assert code == 0 and "internal error" not in err, out + err
+    line = next(line for line in out.splitlines() if line.startswith("reach "))
+    assert line.endswith("not compared") and "same name, but PRISM checked" in out
+
+
 def test_json_output() -> None:
     found = rows(*FIG3, str(LOGS / "fig3.default.log"))
     assert found["__exit__"]["code"] == 0
@@ -129,6 +142,48 @@ def test_strategy_with_another_optimal_tie_and_a_bad_one(tmp_path: Path) -> None
     assert code == 1
     assert "(q=1): PRISM a2, ridegen a3; value under PRISM's 0.5555555555555556" in out
     assert "DIFFER" in out
+
+
+def test_strategy_errors_name_their_line_and_column(tmp_path: Path) -> None:
+    strategy = tmp_path / "bad.strat"
+    for text, where, message in [
+        ("(0)=a1\n  (9)=a3\n", "2:3", "names the state (9), which the model does not have"),
+        ("(0)=a1\n(1)=  zz\n", "2:7", "chooses zz in state (1), which offers a2, a3, a4"),
+        ("(0)=a1\n(1)=a2\n(1)=a3\n", "3:1", "lists the state (1) twice (first on line 2)"),
+        ("0:a1\n7:a3\n", "2:1", "names the state 7, which the model does not have"),
+    ]:
+        strategy.write_text(text)
+        code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                           "--strategy", str(strategy))  # fmt: skip
+        assert code == 2, err
+        assert err.startswith(f"{strategy}:{where}: error: PRISM's strategy {message}\n"), err
+
+
+def test_a_strategy_listing_a_state_twice_is_refused_whatever_the_order(tmp_path: Path) -> None:
+    """Before, the last entry won: (1)=a2 then (1)=a3 agreed, (1)=a3 then (1)=a2 differed,
+    and a3 was counted as 'another action than ridegen' because a2 came first."""
+    for text in ("(0)=a1\n(1)=a2\n(1)=a3\n", "(0)=a1\n(1)=a3\n(1)=a2\n"):
+        strategy = tmp_path / "twice.strat"
+        strategy.write_text(text)
+        code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                           "--strategy", str(strategy))  # fmt: skip
+        assert code == 2 and "lists the state (1) twice (first on line 2)" in err, err
+
+
+def test_older_strategy_form_names_states_by_index(tmp_path: Path) -> None:
+    """`3:a` lists a state by its index in PRISM's state list, which ridegen numbers the same
+    way (sorted by value); it was read but then refused as an unknown state."""
+    same = tmp_path / "old.strat"
+    same.write_text("0:a1\n1:a3\n")
+    code, out, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                         "--strategy", str(same))  # fmt: skip
+    assert code == 0, out + err
+    assert "0 choose another action than ridegen" in out and "agree in every state" in out
+    worse = tmp_path / "worse.strat"
+    worse.write_text("0=a1\n1=a2\n")
+    code, out, _ = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--property", "reach",
+                       "--strategy", str(worse))  # fmt: skip
+    assert code == 1 and "(q=1): PRISM a2, ridegen a3" in out, out
 
 
 def fake_prism(tmp_path: Path, log: Path) -> Path:
@@ -178,6 +233,45 @@ def test_bad_inputs() -> None:
     assert code == 2 and "strategy" in err
     code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--tol", "-1")
     assert code == 2 and "--tol" in err
+
+
+def test_a_constant_prism_gives_that_does_not_fit_is_refused_where_prism_gives_it(
+    tmp_path: Path,
+) -> None:
+    """The builder says --const K=...; the user gave no --const, PRISM's output did."""
+    text = (LOGS / "fig3.default.log").read_text()
+    header = 'Model checking: "reach": Pmax=? [ !"R3" U "R2" ]\n'
+    unknown = tmp_path / "unknown.log"
+    unknown.write_text(text.replace(header, header + "Model constants: K=3\n"))
+    code, _, err = run("diff", *FIG3, str(unknown))
+    assert code == 2, err
+    assert err.startswith(
+        f"{unknown}:31:18: error: PRISM's output gives the constant K=3: the model declares "
+        "no constant K\n"
+    ), err
+    table = tmp_path / "unknown.txt"
+    table.write_text('"reach": Pmax=? [ !"R3" U "R2" ]:\nK\tResult\n2\t0.56\n')
+    code, _, err = run("diff", *FIG3, str(table))
+    assert code == 2 and err.startswith(
+        f"{table}:3:1: error: PRISM's output gives the constant K=2"
+    )
+    consensus = (LOGS / "consensus.2.K2.log").read_text()
+    for given, message in [
+        ("K=2.5", "K=2.5: type error: constant K is declared int, found a double"),
+        ("K=0x2", "K=0x2: syntax error: found the name 'x2'"),
+        ("N=2", f"N=2: constant N already has a value in the model (at {CONSENSUS[0]}:7)"),
+    ]:
+        altered = tmp_path / "altered.log"
+        altered.write_text(consensus.replace("Model constants: K=2", f"Model constants: {given}"))
+        code, _, err = run("diff", *CONSENSUS, str(altered))
+        assert code == 2, err
+        assert err.startswith(
+            f"{altered}:31:18: error: PRISM's output gives the constant {message}"
+        )
+        assert "--const" not in err.splitlines()[0] and "same model and properties" in err
+    # a --const the user gave is still named as such
+    code, _, err = run("diff", *FIG3, str(LOGS / "fig3.default.log"), "--const", "K=2")
+    assert code == 2 and "--const K=2: the model declares no constant K" in err
 
 
 REWARD_MODEL = ZERO_LOOP.replace("  [] x=2 -> (x'=3);\n", "  [a] x=2 -> (x'=0);\n"

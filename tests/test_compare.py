@@ -130,6 +130,18 @@ def test_normalising_twice_changes_nothing(text: str) -> None:
         assert normalise_property(key) == key
 
 
+def test_properties_nested_beyond_the_recursion_limit_fall_back_to_their_tokens() -> None:
+    """Lark parses them (LALR needs no recursion), but printing the tree back recurses once
+    per level: a RecursionError was an internal error of `ridegen diff`."""
+    deep = "Pmax=? [ " + "!" * 5000 + '"R3" U "R2" ]'
+    key = normalise_property(deep)
+    assert key.startswith("~ ")
+    assert key == normalise_property(deep.replace(" U ", "  U  "))
+    assert key != normalise_property("Pmax=? [ " + "!" * 4999 + '"R3" U "R2" ]')
+    sums = "P=? [ F " + "x+" * 20000 + "x > 2 ]"
+    assert normalise_property(sums) == normalise_property(sums.replace("+", " + "))
+
+
 def test_a_number_beyond_doubles_is_kept_as_written() -> None:
     """Not expanded to an exact fraction of 10^99999999 (which would take minutes)."""
     assert normalise_property('P>=1E-99999999 [ F "a" ]') == 'P>=1e-99999999 [ F "a" ]'
@@ -214,6 +226,22 @@ def test_relative_error_is_used_when_no_absolute_error_is_given() -> None:
     result = prism(100.0, "bounded", relative_error=1e-4)
     assert compare_value(100.009, result, precision=0.0).agree
     assert not compare_value(100.011, result, precision=0.0).agree
+
+
+@pytest.mark.parametrize("stated", [math.nan, math.inf, -5.0])
+def test_an_error_that_is_not_a_bound_falls_back_to_the_relative_error_or_the_default(
+    stated: float,
+) -> None:
+    """PRISM prints `rel err NaN` or `Infinity` beside a value of 0; an E of NaN, Infinity or
+    below 0 bounds nothing (an infinite one would make any value agree): the relative error
+    PRISM states is used where it is one, else the default 1e-5 relative."""
+    relative = prism(0.5, "estimated", error_estimate=stated, relative_error=1e-3)
+    assert compare_value(0.5004, relative, precision=0.0).agree
+    assert not compare_value(0.5006, relative, precision=0.0).agree
+    neither = prism(0.5, "estimated", error_estimate=stated, relative_error=math.nan)
+    assert compare_value(0.5 + 4e-6, neither, precision=0.0).agree
+    far = compare_value(0.5 + 6e-6, neither, precision=0.0)
+    assert far.status == "differ" and "is not a bound" in far.reason and "default" in far.reason
 
 
 def test_prism3_results_without_claim_use_the_default_relative_tolerance() -> None:
@@ -574,6 +602,24 @@ def test_table_and_json_forms(reference: Path, fig3_storm: list[OurResult]) -> N
     assert first["prism"]["line"] == 48
 
 
+def test_the_longest_exact_fractions_read_are_compared_and_shown() -> None:
+    """1000 digits each side (longer ones are refused by the reader): compared exactly; the
+    table and the JSON show them in full."""
+    value = Fraction(int("7" * 1000), int("9" * 1000))
+    output = read_prism_output(
+        SourceText(
+            f'PRISM\n=====\n\nModel checking: P=? [ F "g" ]\n\nResult: {value} (exact)\n',
+            "long.log",
+        )
+    )
+    report = diff_report([OurResult(text='P=? [ F "g" ]', value=value, exact=True)], output)
+    assert report.exit_code == 0 and "equal as fractions" in report.rows[0].verdict.reason
+    assert str(value) in report.table()
+    assert json.loads(json.dumps(report.to_dict()))["rows"][0]["prism"]["value"] == str(value)
+    off = diff_report([OurResult(text='P=? [ F "g" ]', value=value + Fraction(1, 10**999))], output)
+    assert off.rows[0].verdict.status == "differ"
+
+
 def test_json_has_no_nan_or_infinity() -> None:
     output = read_prism_output(
         SourceText('PRISM\n=====\n\nModel checking: R=? [ F "g" ]\n\nResult: Infinity\n', "inf.log")
@@ -583,3 +629,18 @@ def test_json_has_no_nan_or_infinity() -> None:
     json.dumps(data, allow_nan=False)
     assert data["rows"][0]["prism"]["value"] == "Infinity"
     assert report.exit_code == 0
+
+
+def test_json_has_no_nan_or_infinity_in_prisms_claims() -> None:
+    output = read_prism_output(
+        SourceText(
+            'PRISM\n=====\n\nModel checking: P=? [ F "g" ]\n\n'
+            "Result: 0.0 (+/- Infinity estimated; rel err NaN)\n",
+            "claims.log",
+        )
+    )
+    data = diff_report([OurResult(text='P=? [ F "g" ]', value=Fraction(0))], output).to_dict()
+    json.dumps(data, allow_nan=False)
+    claims = data["rows"][0]["prism"]
+    assert (claims["error_estimate"], claims["relative_error"]) == ("Infinity", "NaN")
+    assert data["rows"][0]["verdict"] == "agree"
