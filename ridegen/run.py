@@ -12,6 +12,7 @@ import json
 import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import TYPE_CHECKING
 
 import click
@@ -195,7 +196,7 @@ def check_files(
     for values in combinations(experiment):
         model, properties = build_run(load, sources, values)
         chosen = select(properties, wanted)
-        if several:
+        if several and not to_stdout:
             shown = ", ".join(f"{k}={v}" for k, v in values.items())
             click.echo(f"Constants: {shown}")
         results = check_properties(chosen, options)
@@ -289,6 +290,14 @@ def diff_files(
     runs: list[Run] = []
     for prism_constants in output.constant_values() or [{}]:
         values = {name: vs[0] for name, vs in given.items() if len(vs) == 1}
+        for name, value in prism_constants.items():
+            if name in values and not _same_constant(values[name], _constant_text(value)):
+                raise RidegenError(
+                    f"--const {name}={values[name]}, but PRISM's output was made with "
+                    f"{name}={_constant_text(value)}",
+                    hint="leave that --const out: ridegen follows the constants PRISM's output "
+                    "names",
+                )
         values.update({k: _constant_text(v) for k, v in prism_constants.items()})
         try:
             model, properties = build_run(load, sources, values)
@@ -386,6 +395,14 @@ def _only_results_for(output: PrismOutput, properties: list[Property]) -> PrismO
     return replace(output, results=kept)
 
 
+def _same_constant(given: str, prism: str) -> bool:
+    """Whether --const's text and PRISM's value are the same number or truth value."""
+    try:
+        return Fraction(given) == Fraction(prism)
+    except (ValueError, ZeroDivisionError):
+        return given.strip().lower() == prism.strip().lower()
+
+
 def _constant_text(value: object) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -450,6 +467,10 @@ def _strategy_state(text: str, by_tuple: dict[str, int], n_states: int) -> int |
         index = int(text)
         return index if index < n_states else None
     return by_tuple.get(text.replace(" ", ""))
+
+
+def _action_text(action: str) -> str:
+    return f"'{action}'" if action else "the unlabelled action []"
 
 
 def diff_strategy(
@@ -517,9 +538,12 @@ def diff_strategy(
         listed[state] = line
         matching = [c for c in mdp.choices_of(state) if mdp.action_of(c) == action]
         if not matching:
-            offered = ", ".join(sorted({mdp.action_of(c) for c in mdp.choices_of(state)}))
+            offered = ", ".join(
+                _action_text(a) for a in sorted({mdp.action_of(c) for c in mdp.choices_of(state)})
+            )
             raise source.error(
-                f"PRISM's strategy chooses {action} in state {state_text}, which offers {offered}",
+                f"PRISM's strategy chooses {_action_text(action)} in state {state_text}, which "
+                f"offers {offered}",
                 line=line,
                 column=action_column,
             )

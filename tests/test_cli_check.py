@@ -455,3 +455,12 @@ def test_strategy_to_standard_output_is_the_strategy_alone() -> None:
                          "--property", "1", "--export-strategy", "-")  # fmt: skip
     assert code == 0, err
     assert out == (LOGS / "fig3.strat.txt").read_text()
+
+
+def test_an_experiment_as_json_on_standard_output_is_json_alone() -> None:
+    model = str(REFERENCE / "qvbs" / "consensus" / "consensus.2.prism")
+    code, out, err = run("check", model, "--prop", 'Pmin=? [ F "finished" ]', "--const",
+                         "K=2:2:4", "--json", "-")  # fmt: skip
+    assert code == 0, err
+    runs = json.loads(out)["experiment"]
+    assert [run["constants"] for run in runs] == [{"K": "2"}, {"K": "4"}]

@@ -148,7 +148,12 @@ def test_strategy_errors_name_their_line_and_column(tmp_path: Path) -> None:
     strategy = tmp_path / "bad.strat"
     for text, where, message in [
         ("(0)=a1\n  (9)=a3\n", "2:3", "names the state (9), which the model does not have"),
-        ("(0)=a1\n(1)=  zz\n", "2:7", "chooses zz in state (1), which offers a2, a3, a4"),
+        ("(0)=a1\n(1)=  zz\n", "2:7", "chooses 'zz' in state (1), which offers 'a2', 'a3', 'a4'"),
+        (
+            "(0)=a1\n(1)=\n",
+            "2:5",
+            "chooses the unlabelled action [] in state (1), which offers 'a2', 'a3', 'a4'",
+        ),
         ("(0)=a1\n(1)=a2\n(1)=a3\n", "3:1", "lists the state (1) twice (first on line 2)"),
         ("0:a1\n7:a3\n", "2:1", "names the state 7, which the model does not have"),
     ]:
@@ -391,3 +396,16 @@ def test_reward_strategy_judged_where_the_optimum_is_infinite(tmp_path: Path) ->
     strategy = json.loads(out)["strategy"]  # infinity as PRISM prints it: strict JSON
     assert strategy["largest_difference"] == "Infinity" and strategy["agree"] is False
     assert strategy["differing_actions"][0]["value_prism_strategy"] == 2.0
+
+
+def test_a_const_that_contradicts_prisms_output_is_refused(reference) -> None:
+    """PRISM's output says which constants it ran with; another --const would compare ridegen's
+    results for one model with PRISM's for another."""
+    model = reference / "qvbs" / "consensus" / "consensus.2.prism"
+    props = reference / "qvbs" / "consensus" / "consensus.props"
+    log = reference / "prism-logs" / "consensus.2.K2.log"
+    code, _, err = run("diff", str(model), str(props), str(log), "--const", "K=4")
+    assert code == 2
+    assert "--const K=4, but PRISM's output was made with K=2" in err
+    code, out, err = run("diff", str(model), str(props), str(log), "--const", "K=2.0")
+    assert "3 agree, 2 differ" in out, err
