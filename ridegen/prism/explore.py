@@ -327,10 +327,10 @@ class _Explorer:
         discards the attempt (None), and the search goes on as if it had not been made.
         """
         layout = self.layout
-        expanded = np.ones(product, dtype=bool)
-        expanded[keyset.all()] = False
-        expanded[frontier] = True
-        todo = np.flatnonzero(expanded)
+        unexpanded = np.ones(product, dtype=bool)
+        unexpanded[keyset.all()] = False
+        unexpanded[frontier] = True
+        todo = np.flatnonzero(unexpanded)
         warnings, exact = len(self.warnings), self.exact
         pieces: list[_Chunk] = []
         failed = False
@@ -352,7 +352,7 @@ class _Explorer:
         start_node = np.full(len(frontier), product, dtype=np.int64)
         graph = sp.csr_array(
             (
-                np.ones(len(sources) + len(frontier), dtype=np.int8),
+                np.ones(len(sources) + len(frontier), dtype=bool),
                 (np.concatenate([sources, start_node]), np.concatenate([targets, frontier])),
             ),
             shape=(product + 1, product + 1),
