@@ -86,10 +86,14 @@ def test_against_storm_on_generated_models(seed: int) -> None:
         np.testing.assert_array_equal(prob1a(mdp, phi, psi), one)
 
 
-@pytest.mark.parametrize("small", [0, 10**9])
-def test_layers_in_numpy_and_entry_by_entry_agree_with_storm(monkeypatch, small: int) -> None:
-    """Prob0E and Prob1E with every frontier in numpy (0) or every one entry by entry."""
+@pytest.mark.parametrize(("small", "wide"), [(0, 1024), (10**9, 10**9), (16, 2)])
+def test_layers_in_numpy_and_entry_by_entry_agree_with_storm(
+    monkeypatch, small: int, wide: int
+) -> None:
+    """Prob0E and Prob1E with every frontier in numpy (0), every one entry by entry, or
+    switching between the two at almost every layer (16, 2)."""
     monkeypatch.setattr(graph, "SMALL_FRONTIER", small)
+    monkeypatch.setattr(graph, "WIDE_FRONTIER", wide)
     rng = np.random.default_rng(2000 + small % 7)
     for case in range(40):
         n = int(rng.integers(1, 300))

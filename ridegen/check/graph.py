@@ -127,13 +127,12 @@ def prob0e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
     touched = np.zeros(mdp.n_choices, dtype=np.int64)
     stamp = np.zeros(mdp.n_choices, dtype=np.int64)
     frontier = np.flatnonzero(psi)
+    narrow = _Narrow(mdp, touched, open_choices, free, psi)
     layers = 0
     while len(frontier):
         layers += 1
-        if len(frontier) <= SMALL_FRONTIER:
-            frontier = _count_down_few(
-                frontier, graph, choice_state, touched, open_choices, free, psi
-            )
+        if narrow.active or len(frontier) <= SMALL_FRONTIER:
+            frontier = narrow.layer(frontier)
             continue
         entries = concatenated_ranges(graph.start[frontier], graph.start[frontier + 1])
         choices = graph.choice[entries]
@@ -144,6 +143,7 @@ def prob0e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
         joining = states[(open_choices[states] == 0) & free[states]]
         free[joining] = False
         frontier = np.unique(joining)
+    narrow.finish()
     if stats is not None:
         stats["prob0e_layers"] = layers
     return ~(psi | (candidate & ~free))
@@ -195,12 +195,11 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
         if len(frontier) == 0:
             break
         current[frontier] = False
+        narrow = _Narrow(mdp, outside, safe_choices, current, psi)
         while len(frontier):
             layers += 1
-            if len(frontier) <= SMALL_FRONTIER:
-                frontier = _count_down_few(
-                    frontier, graph, choice_state, outside, safe_choices, current, psi
-                )
+            if narrow.active or len(frontier) <= SMALL_FRONTIER:
+                frontier = narrow.layer(frontier)
                 continue
             entries = concatenated_ranges(graph.start[frontier], graph.start[frontier + 1])
             choices, counts = np.unique(graph.choice[entries], return_counts=True)
@@ -210,6 +209,7 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
             safe_choices[states] -= lost
             frontier = states[(safe_choices[states] == 0) & current[states] & ~psi[states]]
             current[frontier] = False
+        narrow.finish()
     if stats is not None:
         stats["prob1e_iterations"] = rounds
         stats["prob1e_layers"] = layers
@@ -222,37 +222,86 @@ SMALL_FRONTIER = 16
 A numpy layer costs some 30 us whatever its size, which dominates on long roads and chains (one
 state per layer: 10^5 layers took 3 s); a plain loop over a few entries costs a few us."""
 
+WIDE_FRONTIER = 1024
+"""Entry by entry, once begun, goes on until a frontier is this wide (no switching back and forth
+on frontiers of middling size: each switch copies the counters)."""
 
-def _count_down_few(
-    frontier: np.ndarray,
-    graph: Incoming,
-    choice_state: np.ndarray,
-    touched: np.ndarray,
-    counters: np.ndarray,
-    free: np.ndarray,
-    protected: np.ndarray,
-) -> np.ndarray:
-    """One layer of :func:`prob0e` or :func:`prob1e` for a small frontier, entry by entry.
+
+class _Narrow:
+    """The layers of :func:`prob0e` and :func:`prob1e` for narrow frontiers, entry by entry.
 
     The same sets as their numpy layers: a choice counts once, the first time one of its
     successors is in a frontier (``touched`` goes from 0 to 1); its state's counter drops, and
     a ``free`` state whose counter reaches 0 joins the next frontier and is no longer free,
-    unless it is ``protected``.
+    unless it is ``protected``. While active, the graph and the counters are Python lists:
+    reading a numpy array element by element costs ten times more (consensus with K=8192:
+    98,000 layers of ten states, 4.3 s in numpy scalars). :meth:`finish` writes them back.
     """
-    start, choice_of = graph.start, graph.choice
-    joined = []
-    for state in frontier.tolist():
-        for entry in range(int(start[state]), int(start[state + 1])):
-            choice = int(choice_of[entry])
-            touched[choice] += 1
-            if touched[choice] != 1:
-                continue
-            owner = int(choice_state[choice])
-            counters[owner] -= 1
-            if counters[owner] == 0 and free[owner] and not protected[owner]:
-                free[owner] = False
-                joined.append(owner)
-    return np.array(joined, dtype=np.int64)
+
+    def __init__(
+        self,
+        mdp: MDP,
+        touched: np.ndarray,
+        counters: np.ndarray,
+        free: np.ndarray,
+        protected: np.ndarray,
+    ) -> None:
+        self.mdp = mdp
+        self.arrays = (touched, counters, free)
+        self.protected = protected
+        self.active = False
+
+    def layer(self, frontier: np.ndarray | list[int]) -> np.ndarray | list[int]:
+        if not self.active:
+            graph = _graph_lists(self.mdp)
+            self.start, self.choice_of, self.choice_state = graph
+            self.touched, self.counters, self.free = (a.tolist() for a in self.arrays)
+            self.protected_list = self.protected.tolist()
+            self.active = True
+        start, choice_of, choice_state = self.start, self.choice_of, self.choice_state
+        touched, counters, free, protected = (
+            self.touched, self.counters, self.free, self.protected_list
+        )  # fmt: skip
+        joined: list[int] = []
+        for state in frontier if isinstance(frontier, list) else frontier.tolist():
+            for entry in range(start[state], start[state + 1]):
+                choice = choice_of[entry]
+                touched[choice] += 1
+                if touched[choice] != 1:
+                    continue
+                owner = choice_state[choice]
+                counters[owner] -= 1
+                if counters[owner] == 0 and free[owner] and not protected[owner]:
+                    free[owner] = False
+                    joined.append(owner)
+        if len(joined) > WIDE_FRONTIER:
+            self.finish()
+            return np.array(joined, dtype=np.int64)
+        return joined
+
+    def finish(self) -> None:
+        """Back to numpy: the counters into their arrays."""
+        if self.active:
+            for array, values in zip(
+                self.arrays, (self.touched, self.counters, self.free), strict=True
+            ):
+                array[:] = values
+            self.active = False
+
+
+_lists_cache: weakref.WeakKeyDictionary[MDP, tuple[list[int], list[int], list[int]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _graph_lists(mdp: MDP) -> tuple[list[int], list[int], list[int]]:
+    """The reversed graph's arrays and each choice's state as Python lists, made once."""
+    cached = _lists_cache.get(mdp)
+    if cached is None:
+        graph = incoming(mdp)
+        cached = (graph.start.tolist(), graph.choice.tolist(), mdp.choice_state.tolist())
+        _lists_cache[mdp] = cached
+    return cached
 
 
 def distinct(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
