@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 from check_models import fig3, fig3_sets, random_mdp, random_sets, storm_mdp, storm_values
 from check_models import to_fraction as fraction
+from test_iterate import grid_world
 
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
 from ridegen.check.lp import constraints, linear_program
 from ridegen.check.policy import maybe_system
+from ridegen.check.reach import until
 
 
 def system_of(mdp, phi, psi, maximize: bool):
@@ -96,3 +98,15 @@ def test_min_lp_on_a_small_model() -> None:
     solution = linear_program(system, maximize=False)
     np.testing.assert_allclose(solution.values, [0.5, 0.75], atol=1e-15)
     assert mdp.action_of(int(system.choices[solution.rows[0]])) == "a"
+
+
+def test_lp_policy_prefers_the_likely_move_among_tied_choices() -> None:
+    """In the grid world most choices of a plateau tie; breadth-first progress took a 0.1 slip
+    as readily as the 0.8 move, and the verifying solve of such a policy was badly conditioned
+    (bound 1.1e-11 against policy iteration's 2.5e-13). The most probable tied row keeps the
+    LP's bound within a few times policy iteration's, with the same values."""
+    mdp, phi, psi = grid_world(40)
+    lp = until(mdp, phi, psi, True, method="lp", exact=False)
+    pi = until(mdp, phi, psi, True, method="pi", exact=False)
+    assert lp.precision.bound <= 3 * pi.precision.bound
+    assert np.abs(lp.values - pi.values).max() <= lp.precision.bound + pi.precision.bound

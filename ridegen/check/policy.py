@@ -180,37 +180,56 @@ def attractor(
     return rows
 
 
-def most_probable_policy(system: MaybeSystem) -> np.ndarray:
+def most_probable_policy(system: MaybeSystem, allowed: np.ndarray | None = None) -> np.ndarray:
     """Per state, the first choice of a most probable path to Qyes (a proper Pmax policy).
 
     Dijkstra from a virtual goal over the reversed graph with weights -log p, where each state
     takes the choice carrying the best probability to its predecessor in the shortest-path
     tree. The tree has no cycles, so following the choices reaches Qyes with probability 1;
     and unlike the breadth-first attractor it avoids paths that only succeed by luck, which
-    makes it a far better start for policy iteration on road networks.
+    makes it a far better start for policy iteration on road networks. With ``allowed`` (a
+    mask over the rows) only those rows count, and states they cannot lead to Qyes get -1.
     """
     k = system.n_states
-    columns = system.matrix.tocsc()
-    direct = np.flatnonzero(system.to_yes > 0)
+    matrix = system.matrix
+    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
+    entries = np.ones(len(entry_row), dtype=bool) if allowed is None else allowed[entry_row]
+    direct = system.to_yes > 0
+    if allowed is not None:
+        direct &= allowed
+    direct_rows = np.flatnonzero(direct)
+    # Grouped by successor without summing repeated edges (-log p must not add up).
+    kept = sp.csr_array(
+        (matrix.data[entries], matrix.indices[entries], _kept_indptr(matrix.indptr, entries)),
+        shape=matrix.shape,
+    )
+    columns = kept.tocsc()
     graph = sp.csr_array(
         (
-            np.maximum(-np.log(np.concatenate([columns.data, system.to_yes[direct]])), 0.0),
-            np.concatenate([system.row_state[columns.indices], system.row_state[direct]]),
-            np.append(columns.indptr, columns.indptr[-1] + len(direct)),
+            np.maximum(-np.log(np.concatenate([columns.data, system.to_yes[direct_rows]])), 0.0),
+            np.concatenate([system.row_state[columns.indices], system.row_state[direct_rows]]),
+            np.append(columns.indptr, columns.indptr[-1] + len(direct_rows)),
         ),
         shape=(k + 1, k + 1),
     )
     _, predecessor = dijkstra(graph, indices=k, return_predecessors=True)
     predecessor = predecessor[:k].astype(np.int64)
-    if np.any(predecessor < 0):
+    if allowed is None and np.any(predecessor < 0):
         raise AssertionError("a maybe state cannot reach Qyes: the precomputation is wrong")
-    matrix = system.matrix
-    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
-    score = np.where(predecessor[system.row_state] == k, system.to_yes, 0.0)
-    towards = matrix.indices == predecessor[system.row_state[entry_row]]
+    score = np.where(direct & (predecessor[system.row_state] == k), system.to_yes, 0.0)
+    towards = entries & (matrix.indices == predecessor[system.row_state[entry_row]])
     np.maximum.at(score, entry_row[towards], matrix.data[towards])
     best = np.maximum.reduceat(score, system.row_start[:-1])
-    return system.first_row((score > 0) & (score == best[system.row_state]))
+    rows = system.first_row((score > 0) & (score == best[system.row_state]))
+    rows[predecessor < 0] = -1
+    return rows
+
+
+def _kept_indptr(indptr: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """The row pointers of a CSR matrix after dropping the entries where ``kept`` is False."""
+    before = np.zeros(len(kept) + 1, dtype=np.int64)
+    np.cumsum(kept, out=before[1:])
+    return before[indptr]
 
 
 def max_policy(system: MaybeSystem, x: np.ndarray, tolerance: float) -> tuple[np.ndarray, bool]:
@@ -219,12 +238,15 @@ def max_policy(system: MaybeSystem, x: np.ndarray, tolerance: float) -> tuple[np
     Rows within ``tolerance`` of their state's best are "optimal". With exact optimal values
     the optimal rows alone reach every maybe state (a state whose value is positive can reach
     Qyes by optimal choices); with approximate values some states may be missed, and those get
-    any row that makes progress. Returns the rows and whether that fallback was needed (then
-    the policy is proper but possibly not optimal, and policy iteration must improve it).
+    any row that makes progress. Among tied optimal rows, those of a most probable path are
+    taken (a move that succeeds with 0.8 rather than a slip of 0.1 that also progresses): the
+    chain is then far better conditioned and its solve's error bound tighter. Returns the rows
+    and whether that fallback was needed (then the policy is proper but possibly not optimal,
+    and policy iteration must improve it).
     """
     q = system.q(x)
     optimal = q >= system.best(q, True)[system.row_state] - tolerance
-    rows = attractor(system, optimal)
+    rows = most_probable_policy(system, optimal)
     missed = rows < 0
     if missed.any():
         fallback = attractor(system, np.ones(system.n_rows, dtype=bool), ~missed)
