@@ -18,6 +18,7 @@ from ridegen.prism import expressions as ex
 from ridegen.prism.ast import LocatedError
 
 WORD_LIMIT = 1 << 62
+_SAFE = float(1 << 60)  # float estimates below this leave room for their rounding
 
 
 @dataclass
@@ -95,6 +96,18 @@ class Layout:
         return np.ascontiguousarray(keys).view(np.int64).reshape(-1, self.k)
 
 
+def unique(keys: np.ndarray) -> np.ndarray:
+    """The distinct keys, sorted: ``np.unique``, by sorting (numpy 2.3+ hashes int64 keys
+    there, 10-20 times slower than sorting them)."""
+    ordered = np.sort(keys)
+    if len(ordered) < 2:
+        return ordered
+    first = np.empty(len(ordered), dtype=bool)
+    first[0] = True
+    first[1:] = ordered[1:] != ordered[:-1]  # structured keys too
+    return ordered[first]
+
+
 def _member(run: np.ndarray, keys: np.ndarray) -> np.ndarray:
     index = np.searchsorted(run, keys)
     found = np.zeros(len(keys), dtype=bool)
@@ -111,7 +124,7 @@ class KeySet:
         self.count = 0
 
     def add_new(self, keys: np.ndarray) -> np.ndarray:
-        keys = np.unique(keys)
+        keys = unique(keys)
         for run in self.runs:
             if len(keys) == 0:
                 break
@@ -160,11 +173,34 @@ def fraction_arrays(values: list[Fraction]) -> tuple[np.ndarray, np.ndarray] | N
 def merge_exact(
     num: np.ndarray, den: np.ndarray, starts: np.ndarray
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Exact sums of the groups of repeated targets starting at starts; None on overflow."""
+    """Exact sums of the groups of repeated targets starting at starts; None on overflow.
+
+    Added up in numpy, element by element over all groups at once, where the float estimates
+    of the products stay far below 2^62; the few other groups with Fractions. Sums of reduced
+    fractions, reduced, are the same however they are computed.
+    """
     lengths = np.diff(np.append(starts, len(num)))
     out_num = num[starts].copy()
     out_den = den[starts].copy()
-    for g in np.flatnonzero(lengths > 1):
+    groups = np.flatnonzero(lengths > 1)
+    slow = np.zeros(len(starts), dtype=bool)
+    for j in range(1, int(lengths.max(initial=1))):
+        g = groups[(lengths[groups] > j) & ~slow[groups]]
+        a, b = out_num[g], out_den[g]
+        c, d = num[starts[g] + j], den[starts[g] + j]
+        common = np.gcd(b, d)
+        bs, ds = b // common, d // common
+        estimate = np.abs(a) * ds.astype(float) + np.abs(c) * bs.astype(float)
+        risky = (estimate >= _SAFE) | (bs.astype(float) * d >= _SAFE)
+        slow[g[risky]] = True
+        total_num = a * ds + c * bs
+        total_den = bs * d
+        reduce = np.gcd(total_num, total_den)
+        reduce[reduce == 0] = 1
+        ok = ~risky
+        out_num[g[ok]] = (total_num // reduce)[ok]
+        out_den[g[ok]] = (total_den // reduce)[ok]
+    for g in np.flatnonzero(slow):
         s = starts[g]
         total = sum(
             (Fraction(int(num[i]), int(den[i])) for i in range(s, s + lengths[g])), Fraction(0)

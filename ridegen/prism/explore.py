@@ -45,6 +45,7 @@ from ridegen.prism.encoding import (
     fraction_arrays,
     merge_exact,
     multiply_exact,
+    unique,
 )
 
 ENUMERATE_LIMIT = 1 << 22
@@ -62,9 +63,6 @@ _STATE_NAME = re.compile(r"^[ \t]*//[ \t]*state[ \t]+(\d+)[ \t]*:[ \t]*(\S(?:.*\
 _STATE_NAME_AFTER_NEWLINE = re.compile("\n" + _STATE_NAME.pattern.removeprefix("^"), re.M)
 
 Rewards = dict[str, tuple[np.ndarray, np.ndarray]]
-_Chunk = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_ChoiceSet"]
-"""Expanded states: per choice its state's key and action, its branch count; per branch the
-target's key; and the choices themselves."""
 RewardItems = dict[str, list[tuple[str | None, ex.Vectorized, ex.Vectorized, ast.RewardItem]]]
 
 
@@ -122,6 +120,56 @@ class _ChoiceSet:
             z.copy() if exact else None,
             np.zeros((0, k), dtype=np.int64),
             z.copy(),
+        )
+
+
+@dataclass
+class _Chunk:
+    """Expanded states, as much as the MDP needs of them: per choice its state's key, action
+    and branch count; per branch its target's key and probability (exact ones beside)."""
+
+    keys: np.ndarray
+    actions: np.ndarray
+    counts: np.ndarray
+    targets: np.ndarray
+    prob: np.ndarray
+    num: np.ndarray | None
+    den: np.ndarray | None
+
+    @staticmethod
+    def of(
+        keys: np.ndarray, words: np.ndarray, expanded: list[tuple[_ChoiceSet, int]], layout: Layout
+    ) -> list[_Chunk]:
+        """The chunks of the choices expanded over the states of keys (their words beside)."""
+        chunks = []
+        for choices, action in expanded:
+            counts = choices.bcount
+            targets = layout.keys(words[np.repeat(choices.rows, counts)] + choices.delta)
+            actions = np.full(len(counts), action, dtype=np.int32)
+            chunks.append(
+                _Chunk(
+                    keys[choices.rows],
+                    actions,
+                    counts,
+                    targets,
+                    choices.prob,
+                    choices.num,
+                    choices.den,
+                )
+            )
+        return chunks
+
+    def select(self, keep: np.ndarray) -> _Chunk:
+        """The choices where keep is True."""
+        branch_keep = np.repeat(keep, self.counts)
+        return _Chunk(
+            self.keys[keep],
+            self.actions[keep],
+            self.counts[keep],
+            self.targets[branch_keep],
+            self.prob[branch_keep],
+            None if self.num is None else self.num[branch_keep],
+            None if self.den is None else self.den[branch_keep],
         )
 
 
@@ -296,16 +344,15 @@ class _Explorer:
                 rest = self._enumerate_rest(product, keyset, frontier)
                 if rest is not None:
                     chunks.extend(rest)
+                    del rest  # chunks holds them alone: _assemble frees them as it goes
                     break
             discovered: list[np.ndarray] = []
             for start in range(0, len(frontier), _BATCH):
                 keys = frontier[start : start + _BATCH]
                 words = layout.words(keys)
-                values = layout.decode(words)
-                choices, actions = self._expand_batch(values)
-                rows_of_branch = np.repeat(choices.rows, choices.bcount)
-                targets = layout.keys(words[rows_of_branch] + choices.delta)
-                chunks.append((keys[choices.rows], actions, choices.bcount, targets, choices))
+                batch = _Chunk.of(keys, words, self._expand_batch(layout.decode(words)), layout)
+                chunks.extend(batch)
+                targets = np.concatenate([c.targets for c in batch]) if batch else keys[:0]
                 discovered.append(keyset.add_new(targets))
                 if keyset.count > self.max_states:
                     raise self._too_many_states()
@@ -337,38 +384,45 @@ class _Explorer:
         try:
             for start in range(0, len(todo), _BATCH):
                 keys = todo[start : start + _BATCH]
-                choices, actions = self._expand_batch(layout.decode(layout.words(keys)))
-                rows_of_branch = np.repeat(choices.rows, choices.bcount)
-                targets = layout.keys(layout.words(keys)[rows_of_branch] + choices.delta)
-                pieces.append((keys[choices.rows], actions, choices.bcount, targets, choices))
+                words = layout.words(keys)
+                pieces.extend(
+                    _Chunk.of(keys, words, self._expand_batch(layout.decode(words)), layout)
+                )
         except Exception:  # whatever went wrong, the search meets it only if it is reachable
             failed = True
         if failed or len(self.warnings) != warnings or self.exact != exact:
             del self.warnings[warnings:]
             self.exact = exact
             return None
-        sources = np.concatenate([np.repeat(p[0], p[2]) for p in pieces] or [todo[:0]])
-        targets = np.concatenate([p[3] for p in pieces] or [todo[:0]])
-        start_node = np.full(len(frontier), product, dtype=np.int64)
+        # The graph of the expanded branches, and a node (product) leading to the frontier;
+        # int32 indices where they fit, as scipy would make them.
+        edges = sum(len(p.targets) for p in pieces) + len(frontier)
+        index = np.int32 if product < np.iinfo(np.int32).max else np.int64
+        sources = np.empty(edges, dtype=index)
+        targets = np.empty(edges, dtype=index)
+        at = 0
+        for p in pieces:
+            end = at + len(p.targets)
+            sources[at:end] = np.repeat(p.keys, p.counts)
+            targets[at:end] = p.targets
+            at = end
+        sources[at:] = product
+        targets[at:] = frontier
         graph = sp.csr_array(
-            (
-                np.ones(len(sources) + len(frontier), dtype=np.int8),
-                (np.concatenate([sources, start_node]), np.concatenate([targets, frontier])),
-            ),
-            shape=(product + 1, product + 1),
+            (np.ones(edges, dtype=np.int8), (sources, targets)), shape=(product + 1, product + 1)
         )
+        del sources, targets
         order = breadth_first_order(graph, product, directed=True, return_predecessors=False)
+        del graph
         reached = np.zeros(product + 1, dtype=bool)
         reached[order] = True
         keyset.add_new(np.flatnonzero(reached[:product]))
         if keyset.count > self.max_states:
             raise self._too_many_states()
         kept: list[_Chunk] = []
-        for keys, actions, counts, targets, choices in pieces:
-            keep = reached[keys]
-            branch_keep = np.repeat(keep, counts)
-            taken = _take(choices, np.flatnonzero(keep), choices.num is not None)
-            kept.append((keys[keep], actions[keep], counts[keep], targets[branch_keep], taken))
+        for piece in pieces:
+            keep = reached[piece.keys]
+            kept.append(piece if np.all(keep) else piece.select(keep))
         return kept
 
     def _too_many_states(self) -> RidegenError:
@@ -564,7 +618,10 @@ class _Explorer:
             column = values[:, group.index]
             order = np.argsort(column, kind="stable")
             ordered = column[order]
-            present, starts = np.unique(ordered, return_index=True)
+            first = np.ones(len(ordered), dtype=bool)
+            np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+            starts = np.flatnonzero(first)
+            present = ordered[starts]
             ends = np.append(starts[1:], len(ordered))
             hit = np.flatnonzero(np.isin(present, group.bucket_keys))
             for j in hit:
@@ -842,15 +899,16 @@ class _Explorer:
 
     # one frontier batch -----------------------------------------------------------------------
 
-    def _expand_batch(self, values: np.ndarray) -> tuple[_ChoiceSet, np.ndarray]:
-        k = self.layout.k
+    def _expand_batch(self, values: np.ndarray) -> list[tuple[_ChoiceSet, int]]:
+        """The choices in the states of values: unlabelled ones module by module, then each
+        action's, with the action's number (0 for none)."""
         sets: list[_ChoiceSet] = []
-        actions: list[np.ndarray] = []
+        actions: list[int] = []
         for m in range(len(self.module_names)):
             found = self._instances(m, "", values)
             if len(found.rows):
                 sets.append(found)
-                actions.append(np.zeros(len(found.rows), dtype=np.int32))
+                actions.append(0)
         for a, action in enumerate(self.synchs, start=1):
             combined: _ChoiceSet | None = None
             for m in range(len(self.module_names)):
@@ -862,16 +920,13 @@ class _Explorer:
                     break
             if combined is not None and len(combined.rows):
                 sets.append(combined)
-                actions.append(np.full(len(combined.rows), a, dtype=np.int32))
-        if not sets:
-            return _ChoiceSet.empty(k, self.exact), np.zeros(0, dtype=np.int32)
+                actions.append(a)
         if not self.exact:
             for s in sets:
                 s.num = s.den = None
-        result = _concat(sets, k, self.exact)
-        action_ids = np.concatenate(actions)
-        order = np.argsort(result.rows, kind="stable")
-        return _take(result, order, self.exact), action_ids[order]
+        # Action by action, each in row order; not merged and sorted by row here: the stable
+        # sort by state in _assemble puts each state's choices in PRISM's order.
+        return list(zip(sets, actions, strict=True))
 
     def _product(self, a: _ChoiceSet, b: _ChoiceSet) -> _ChoiceSet:
         """Every choice of a combined with every command instance of b in the same state."""
@@ -914,20 +969,17 @@ class _Explorer:
         chunks: list[_Chunk],
     ) -> tuple[MDP, Rewards]:
         n = len(keys)
-        exact = self.exact and all(c[4].num is not None or len(c[4].prob) == 0 for c in chunks)
-        src = np.concatenate(
-            [np.searchsorted(keys, c[0]) for c in chunks] or [np.zeros(0, np.int64)]
-        )
-        act = np.concatenate([c[1] for c in chunks] or [np.zeros(0, np.int32)])
-        counts = np.concatenate([c[2] for c in chunks] or [np.zeros(0, np.int64)])
-        target = np.concatenate(
-            [np.searchsorted(keys, c[3]) for c in chunks] or [np.zeros(0, np.int64)]
-        )
-        prob = np.concatenate([c[4].prob for c in chunks] or [np.zeros(0)])
+        exact = self.exact and all(c.num is not None or len(c.prob) == 0 for c in chunks)
+        src = _joined([np.searchsorted(keys, c.keys) for c in chunks], np.int64)
+        act = _joined([c.actions for c in chunks], np.int32)
+        counts = _joined([c.counts for c in chunks], np.int64)
+        target = _joined([np.searchsorted(keys, c.targets) for c in chunks], np.int64)
+        prob = _joined([c.prob for c in chunks], np.float64)
         num = den = None
         if exact:
-            num = np.concatenate([c[4].num for c in chunks] or [np.zeros(0, np.int64)])
-            den = np.concatenate([c[4].den for c in chunks] or [np.zeros(0, np.int64)])
+            num = _joined([c.num for c in chunks], np.int64)
+            den = _joined([c.den for c in chunks], np.int64)
+        chunks.clear()  # the caller's list: their arrays are copied above, free them now
         # Deadlocks: states without any choice get a self-loop, as PRISM does by default.
         has_choice = np.bincount(src, minlength=n) > 0
         dead = np.flatnonzero(~has_choice)
@@ -947,35 +999,57 @@ class _Explorer:
                 f"deadlocks in {len(dead)} state{'s' if len(dead) != 1 else ''} ({shown}{more}), "
                 "fixed with self-loops as PRISM does"
             )
-        # Choices in state order (stable: each state's choices keep PRISM's order).
+        # Choices in state order (stable: each state's choices keep PRISM's order), and the
+        # branches of each choice by target, in one stable sort of the branches: ties (repeated
+        # targets) keep their order, as sorting the choices first and then the targets would.
+        # Arrays are replaced one at a time, to hold one copy at most.
+        n_choices = len(counts)
         order = np.argsort(src, kind="stable")
-        bstart = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(counts, out=bstart[1:])
-        new_counts = counts[order]
-        gather = np.repeat(
-            bstart[:-1][order] - (np.cumsum(new_counts) - new_counts), new_counts
-        ) + np.arange(int(new_counts.sum()))
-        src, act, counts = src[order], act[order], new_counts
-        target, prob = target[gather], prob[gather]
+        src = src[order]
+        act = act[order]
+        rank = np.empty(n_choices, dtype=np.int64)
+        rank[order] = np.arange(n_choices, dtype=np.int64)
+        del order
+        choice = np.repeat(rank, counts)
+        del rank, counts
+        if n_choices * max(n, 1) < WORD_LIMIT:
+            pair = choice
+            pair *= n
+            pair += target
+            del choice, target
+            branch_order = np.argsort(pair, kind="stable")
+            pair = pair[branch_order]
+            first = np.ones(len(pair), dtype=bool)
+            np.not_equal(pair[1:], pair[:-1], out=first[1:])
+        else:
+            branch_order = np.lexsort((target, choice))
+            choice, target = choice[branch_order], target[branch_order]
+            first = np.ones(len(target), dtype=bool)
+            first[1:] = (choice[1:] != choice[:-1]) | (target[1:] != target[:-1])
+        prob = prob[branch_order]
         if exact:
-            num, den = num[gather], den[gather]
-        # Targets sorted within each choice; repeated targets merged.
-        choice = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-        order = np.lexsort((target, choice))
-        choice, target, prob = choice[order], target[order], prob[order]
-        if exact:
-            num, den = num[order], den[order]
-        first = np.ones(len(target), dtype=bool)
-        first[1:] = (choice[1:] != choice[:-1]) | (target[1:] != target[:-1])
-        if not np.all(first):
-            starts = np.flatnonzero(first)
+            num = num[branch_order]
+            den = den[branch_order]
+        del branch_order
+        # Repeated targets merged.
+        starts = None if np.all(first) else np.flatnonzero(first)
+        del first
+        if starts is not None:
             prob = np.add.reduceat(prob, starts)
             if exact:
                 num, den = merge_exact(num, den, starts)
                 if num is None:
                     exact = False
+        if n_choices * max(n, 1) < WORD_LIMIT:
+            if starts is not None:
+                pair = pair[starts]
+            choice = pair // max(n, 1)
+            target = pair - choice * n
+            del pair
+        elif starts is not None:
             choice, target = choice[starts], target[starts]
-        counts = np.bincount(choice, minlength=len(counts))
+        del starts
+        counts = np.bincount(choice, minlength=n_choices)
         # Exact models: each float is its exact value rounded once (summing rounded products
         # can pass 1 where the exact sum is 1). Others: each choice scaled back to sum to one.
         prob = num / den if exact else _sum_to_one(prob, choice, len(counts))
@@ -983,7 +1057,7 @@ class _Explorer:
         np.cumsum(np.bincount(src, minlength=n), out=choice_start[1:])
         transition_start = np.zeros(len(counts) + 1, dtype=np.int64)
         np.cumsum(counts, out=transition_start[1:])
-        used = np.unique(act)
+        used = unique(act)
         remap = np.zeros(len(self.action_names), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
         values = self.layout.decode(self.layout.words(keys))
@@ -997,8 +1071,8 @@ class _Explorer:
             choice_action=remap[act],
             actions=tuple(self.action_names[i] for i in used),
             transition_start=transition_start,
-            transition_target=target.astype(np.int64),
-            transition_probability=prob.astype(np.float64),
+            transition_target=np.asarray(target, dtype=np.int64),
+            transition_probability=np.asarray(prob, dtype=np.float64),
             initial_state=int(np.searchsorted(keys, init_key)[0]),
             variables=tuple(Variable(v.name, v.low, v.high, v.is_bool) for v in self.variables),
             state_values=values.astype(dtype),
@@ -1127,6 +1201,10 @@ def state_names_from_comments(text: str, var: Variable, values: np.ndarray) -> l
     for x in set(column).difference(names):
         names[x] = f"({var.name}={var.show(int(x))})"
     return list(map(names.__getitem__, column))
+
+
+def _joined(arrays: list[np.ndarray], dtype: type) -> np.ndarray:
+    return np.concatenate(arrays) if arrays else np.zeros(0, dtype=dtype)
 
 
 def _sum_to_one(prob: np.ndarray, choice: np.ndarray, n_choices: int) -> np.ndarray:
