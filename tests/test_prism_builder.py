@@ -20,6 +20,7 @@ from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text
 from ridegen.prism import Model, explore, load_model
+from ridegen.prism.encoding import merge_exact, unique
 
 QVBS = [
     ("consensus/consensus.2.prism", {"K": "2"}),
@@ -702,3 +703,58 @@ def test_unreachable_states_change_nothing(monkeypatch: pytest.MonkeyPatch, what
     assert searched.mdp.n_states == 5 and not searched.warnings
     assert searched.mdp.exact is not None
     assert len(calls) == 1 and (calls[0] is None) == discarded
+
+
+def test_a_normalised_distribution_warns_after_a_discarded_expansion(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The expansion of the whole product space meets the warning first and is discarded; the
+    search must still give it (the checked distribution is remembered, the warning is not)."""
+    text = (
+        "mdp\nmodule m\n  x : [0..5] init 0;\n  [] x<4 -> 0.5:(x'=x+1) + 0.5:(x'=0);\n"
+        "  [] x=4 -> 0.3333334:(x'=0) + 0.3333334:(x'=1) + 0.3333334:(x'=x-2);\nendmodule\n"
+    )
+    searched, enumerated, calls = build_both(monkeypatch, SourceText(text, "n.nm"))
+    assert_same_model(searched, enumerated)
+    assert calls == [None] and len(searched.warnings) == 1
+
+
+def fraction_sums(num: np.ndarray, den: np.ndarray, starts: np.ndarray) -> list[Fraction]:
+    ends = np.append(starts[1:], len(num))
+    return [
+        sum((Fraction(int(num[i]), int(den[i])) for i in range(s, e)), Fraction(0))
+        for s, e in zip(starts, ends, strict=True)
+    ]
+
+
+@pytest.mark.parametrize(
+    "denominators",
+    [[1, 2, 3, 7, 10, 1 << 20, 999_983], [5, (1 << 30) + 3, (1 << 30) + 5], [(1 << 40) + 3, 3]],
+)
+def test_merge_exact_sums_as_fractions(denominators: list[int]) -> None:
+    """In numpy where it is safe, with Fractions where not, None where a sum overflows."""
+    rng = np.random.default_rng(len(denominators))
+    size = 5000
+    den = rng.choice(np.array(denominators, dtype=np.int64), size)
+    num = rng.integers(0, 1 << 20, size) % den
+    common = np.gcd(num, den)
+    num, den = num // common, den // common  # reduced, as the builder's fractions are
+    starts = np.flatnonzero(np.r_[True, rng.random(size - 1) < 0.4])
+    got_num, got_den = merge_exact(num, den, starts)
+    totals = fraction_sums(num, den, starts)
+    if any(t.denominator >= 1 << 62 or t.numerator >= 1 << 62 for t in totals):
+        assert got_num is None and got_den is None
+        return
+    assert got_num is not None and got_den is not None
+    assert [(int(a), int(b)) for a, b in zip(got_num, got_den, strict=True)] == [
+        (t.numerator, t.denominator) for t in totals
+    ]
+
+
+def test_unique_keys_as_numpy_gives_them() -> None:
+    rng = np.random.default_rng(1)
+    keys = rng.integers(0, 50, 1000)
+    assert np.array_equal(unique(keys), np.unique(keys))
+    pairs = np.ascontiguousarray(rng.integers(0, 3, (500, 2))).view([("a", "<i8"), ("b", "<i8")])
+    assert np.array_equal(unique(pairs.ravel()), np.unique(pairs.ravel()))
+    assert len(unique(keys[:0])) == 0

@@ -288,6 +288,7 @@ class _Explorer:
         self.exact = True
         self.layout = Layout(program.variables)
         self._distributions: dict[int, tuple[_Message | None, list[Value]]] = {}
+        self._normalised_totals: dict[int, float] = {}
         self._checked_distributions: dict[
             tuple[Value, ...], tuple[str | None, list[Value], float]
         ] = {}
@@ -561,7 +562,7 @@ class _Explorer:
         if problem == "sum":
             return self._sum_message(c, total), probabilities
         if normalised is not probabilities and problem == "normalised":
-            self._normalised(c, total)
+            self._normalised_totals[c.index] = total
         return None, normalised
 
     def _match_table(self, table: _Table, values: np.ndarray) -> _ChoiceSet | None:
@@ -694,6 +695,9 @@ class _Explorer:
         cached = self._distributions.get(c.index)
         if cached is None:
             cached = self._distributions[c.index] = self._constant_distribution(c)
+        total = self._normalised_totals.get(c.index)
+        if total is not None:  # warned at every use: a discarded expansion drops its warnings
+            self._normalised(c, total)
         return cached
 
     def _update_delta(self, u: CompiledUpdate, sub: np.ndarray, used: np.ndarray) -> np.ndarray:
