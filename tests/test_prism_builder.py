@@ -719,6 +719,98 @@ def test_a_normalised_distribution_warns_after_a_discarded_expansion(
     assert calls == [None] and len(searched.warnings) == 1
 
 
+# windows of keys from small frontiers, against breadth-first search ------------------------------
+
+
+def build_windowed(monkeypatch: pytest.MonkeyPatch, source: SourceText, max_states: int):
+    """The model (or its error) by breadth-first search alone, and with windows of keys."""
+    results = []
+    for window_min in (1 << 62, 1):
+        calls: list[int | None] = []
+        original = explore._Explorer._expand_window
+
+        def counted(self, *args, original=original, calls=calls):
+            result = original(self, *args)
+            calls.append(None if result is None else result[1])
+            return result
+
+        with monkeypatch.context() as patch:
+            patch.setattr(explore, "ENUMERATE_LIMIT", 0)
+            patch.setattr(explore, "WINDOW_MIN", window_min)
+            patch.setattr(explore._Explorer, "_expand_window", counted)
+            try:
+                results.append(load_model(source, max_states=max_states, fast_path=False))
+            except RidegenError as e:
+                results.append(e.format())
+        results.append(calls)
+    searched, search_calls, windowed, window_calls = results
+    assert search_calls == []
+    return searched, windowed, window_calls
+
+
+COUNTER = "mdp\nmodule m\n  x : [0..{high}] init 0;\n{commands}\nendmodule\n"
+DEEP = {  # commands over x, the state limit, and whether some windows are discarded
+    "the state limit": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);", 30_000, False),
+    "the end of the chain": ("[] x<7000 -> 0.5:(x'=x+1) + 0.5:(x'=x+3);", 10**6, False),
+    "an error on the way": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=5000 -> (x'=x-N);",
+                            10**6, True),
+    "an error past the limit": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=9000 -> (x'=x-N);",
+                                8000, True),
+    "an error never reached": (
+        "[] x<3000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=3005 -> (x'=x-N);", 10**6, True
+    ),
+    "a warning on the way": (
+        "[] x<4000 & x!=2500 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=2500 -> 0.3333334:(x'=x+1) + 0.3333334:(x'=x+2) + 0.3333334:(x'=x+3);", 10**6, True
+    ),
+    "a warning never reached": (
+        "[] x<4000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=4005 -> 0.3333334:(x'=x+1) + 0.3333334:(x'=x+2) + 0.3333334:(x'=x+3);", 10**6, True
+    ),
+    "inexact arithmetic never reached": (
+        "[] x<4000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=4010 -> x/4010*pow(2.0,-0.5):(x'=1) + 1-x/4010*pow(2.0,-0.5):true;", 10**6, True
+    ),
+    "back and forth": ("[] x<N -> 0.5:(x'=x+1) + 0.25:(x'=max(x-5, 0)) + 0.25:(x'=x+700);",
+                       20_000, False),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("what", sorted(DEEP))
+def test_windows_of_keys_are_breadth_first_search(
+    monkeypatch: pytest.MonkeyPatch, what: str
+) -> None:
+    commands, max_states, discarded = DEEP[what]
+    text = COUNTER.format(high=10**12, commands=commands.replace("N", str(10**12)))
+    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "w.nm"), max_states)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    assert any(c is not None and c > 1 for c in calls)  # windows did layers at once
+    assert (None in calls) == discarded
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_windows_of_keys_on_random_models(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
+    source = SourceText(random_prism_model(random.Random(seed)), f"random{seed}.nm")
+    searched, windowed, calls = build_windowed(monkeypatch, source, 10**6)
+    assert_same_model(searched, windowed)
+    assert calls
+
+
+@pytest.mark.parametrize("limit", [1, 40, 140, 10**6])
+def test_windows_of_keys_within_the_state_limit(
+    monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    source = SourceText(random_prism_model(random.Random(3)), "random3.nm")
+    searched, windowed, _ = build_windowed(monkeypatch, source, limit)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+
+
 def fraction_sums(num: np.ndarray, den: np.ndarray, starts: np.ndarray) -> list[Fraction]:
     ends = np.append(starts[1:], len(num))
     return [

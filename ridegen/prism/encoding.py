@@ -137,6 +137,12 @@ class KeySet:
                 self.runs[-1] = np.sort(np.concatenate([self.runs[-1], last]), kind="stable")
         return keys
 
+    def contains(self, keys: np.ndarray) -> np.ndarray:
+        found = np.zeros(len(keys), dtype=bool)
+        for run in self.runs:
+            found |= _member(run, keys)
+        return found
+
     def all(self) -> np.ndarray:
         if not self.runs:
             return np.zeros(0, dtype=np.int64)

@@ -8,7 +8,9 @@ the values their guards fix (``s=5 & ...``): a command is only evaluated on the 
 match, and commands that are nothing but fixed values and constant updates (the flat form
 ``ridegen export`` writes) are matched against the frontier in one join. Deep models of small
 product spaces (a counter stepping by one) switch to expanding the whole product space at once
-and keeping what is reachable, which breadth-first search would find the same.
+and keeping what is reachable, which breadth-first search would find the same; deep models of
+larger ones expand a window of keys beside a small frontier and take the search's layers inside
+it at once.
 
 Semantics follow PRISM's for MDPs: every enabled unlabelled command is a choice of its own; for
 each action, every combination of one enabled command from each module that has the action in
@@ -30,7 +32,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
 from ridegen.errors import RidegenError, SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
@@ -53,6 +55,9 @@ ENUMERATE_LIMIT = 1 << 22
 
 LAYER_STATES = 2048
 """About as many state expansions as the fixed cost of one breadth-first layer."""
+
+WINDOW_MIN, WINDOW_MAX = 256, 1 << 16
+"""The sizes of the windows of keys expanded at once from small frontiers (``_expand_window``)."""
 
 SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not sum to one
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
@@ -121,6 +126,38 @@ class _ChoiceSet:
             np.zeros((0, k), dtype=np.int64),
             z.copy(),
         )
+
+
+class _Window:
+    """When and how wide :meth:`_Explorer._expand_window` expands: from 2048 keys,
+    doubled while the layers it does pay for it, halved when they do not, none after a
+    discarded window until the frontier has passed it."""
+
+    def __init__(self, product: int | None) -> None:
+        self.product = product
+        self.size = min(2048, WINDOW_MAX)
+        self.after = -1
+
+    def fits(self, frontier: np.ndarray) -> bool:
+        if self.product is None or self.size < WINDOW_MIN or len(frontier) * 16 > self.size:
+            return False
+        lo = int(frontier[0])
+        return lo >= self.after and int(frontier[-1]) - lo < self.size // 2
+
+    def bounds(self, frontier: np.ndarray) -> tuple[int, int]:
+        assert self.product is not None
+        lo = int(frontier[0])
+        return lo, min(lo + self.size, self.product)
+
+    def used(self, layers: int) -> None:
+        if layers * LAYER_STATES >= 4 * self.size:
+            self.size = min(2 * self.size, WINDOW_MAX)
+        elif layers * LAYER_STATES < self.size:
+            self.size //= 2
+
+    def discarded(self, hi: int) -> None:
+        self.after = hi
+        self.size //= 2
 
 
 @dataclass
@@ -333,6 +370,7 @@ class _Explorer:
         chunks: list[_Chunk] = []
         layers, enumerate_tried = 0, False
         product = math.prod(int(r) for r in layout.radix) if layout.k == 1 else None
+        window = _Window(product)
         while len(frontier):
             layers += 1
             if (
@@ -347,6 +385,12 @@ class _Explorer:
                     chunks.extend(rest)
                     del rest  # chunks holds them alone: _assemble frees them as it goes
                     break
+            if window.fits(frontier):
+                advanced = self._expand_window(window, keyset, frontier, chunks)
+                if advanced is not None:
+                    frontier, done = advanced
+                    layers += done - 1
+                    continue
             discovered: list[np.ndarray] = []
             for start in range(0, len(frontier), _BATCH):
                 keys = frontier[start : start + _BATCH]
@@ -425,6 +469,89 @@ class _Explorer:
             keep = reached[piece.keys]
             kept.append(piece if np.all(keep) else piece.select(keep))
         return kept
+
+    def _expand_window(
+        self, window: _Window, keyset: KeySet, frontier: np.ndarray, chunks: list[_Chunk]
+    ) -> tuple[np.ndarray, int] | None:
+        """Breadth-first layers from a small frontier at once, through a window of keys.
+
+        A deep model whose product space is too large to expand whole (a counter to 10^12)
+        has one small layer after another, each costing numpy's fixed overhead. Every state
+        of the window of keys from the frontier's smallest on is expanded; as long as the
+        layers stay inside the window, they are what breadth-first search would find, layer by
+        layer: its distances in the window's graph. The layers are taken up to the first that
+        reaches a state outside the window, with the state limit checked after each as the
+        search does. As in :meth:`_enumerate_rest`, an error, a warning or exact arithmetic
+        given up anywhere in the window discards it (None), and the search expands the layer.
+        Returns the next frontier and the number of layers done.
+        """
+        layout = self.layout
+        lo, hi = window.bounds(frontier)
+        keys = np.arange(lo, hi, dtype=np.int64)
+        known = keyset.contains(keys)
+        known[frontier - lo] = False
+        keys = keys[~known]  # the frontier and the states not discovered yet
+        warnings, exact = len(self.warnings), self.exact
+        pieces: list[_Chunk] = []
+        failed = False
+        try:
+            words = layout.words(keys)
+            pieces = _Chunk.of(keys, words, self._expand_batch(layout.decode(words)), layout)
+        except Exception:  # whatever went wrong, the search meets it only if it is reachable
+            failed = True
+        if failed or len(self.warnings) != warnings or self.exact != exact:
+            del self.warnings[warnings:]
+            self.exact = exact
+            window.discarded(hi)
+            return None
+        size = hi - lo
+        sources = _joined([np.repeat(p.keys, p.counts) for p in pieces], np.int64) - lo
+        targets = _joined([p.targets for p in pieces], np.int64)
+        inside = (targets >= lo) & (targets < hi)
+        new = np.zeros(len(targets), dtype=bool)
+        new[inside] = ~known[targets[inside] - lo]
+        new[inside] &= np.isin(targets[inside], frontier, invert=True)
+        outside = ~inside
+        new[outside] = ~keyset.contains(targets[outside])
+        step = new & inside
+        graph = sp.csr_array(
+            (
+                np.ones(int(step.sum()) + len(frontier), dtype=np.int8),
+                (
+                    np.concatenate([sources[step], np.full(len(frontier), size)]),
+                    np.concatenate([targets[step] - lo, frontier - lo]),
+                ),
+            ),
+            shape=(size + 1, size + 1),
+        )
+        distance = dijkstra(graph, directed=True, indices=size, unweighted=True)[:size] - 1
+        exits = new & outside
+        # The search expands layer after layer of the window; the layer that first reaches
+        # past it is the last one done here.
+        last = distance[sources[exits]].min(initial=np.inf)
+        reached = np.isfinite(distance)
+        if np.isfinite(last):
+            done = int(last) + 1
+            expanded = reached & (distance <= last)
+        else:
+            done = int(distance[reached].max()) + 1
+            expanded = reached
+        found = reached & (distance >= 1) & (distance <= done)
+        layer_sizes = np.bincount(distance[found].astype(np.int64), minlength=done + 1)[1:]
+        out = unique(targets[exits & expanded[sources]])
+        counts = keyset.count + np.cumsum(layer_sizes)
+        counts[-1] += len(out)
+        if counts[-1] > self.max_states:  # the search stops at the layer that passes the limit
+            raise self._too_many_states()
+        for piece in pieces:
+            keep = expanded[piece.keys - lo]
+            if np.any(keep):
+                chunks.append(piece if np.all(keep) else piece.select(keep))
+        keyset.add_new(np.flatnonzero(found) + lo)
+        keyset.add_new(out)
+        next_frontier = np.concatenate([np.flatnonzero(found & (distance == done)) + lo, out])
+        window.used(done)
+        return np.sort(next_frontier), done
 
     def _too_many_states(self) -> RidegenError:
         return RidegenError(
