@@ -20,6 +20,7 @@ from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text
 from ridegen.prism import Model, explore, load_model
+from ridegen.prism.encoding import merge_exact, unique
 
 QVBS = [
     ("consensus/consensus.2.prism", {"K": "2"}),
@@ -702,3 +703,150 @@ def test_unreachable_states_change_nothing(monkeypatch: pytest.MonkeyPatch, what
     assert searched.mdp.n_states == 5 and not searched.warnings
     assert searched.mdp.exact is not None
     assert len(calls) == 1 and (calls[0] is None) == discarded
+
+
+def test_a_normalised_distribution_warns_after_a_discarded_expansion(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The expansion of the whole product space meets the warning first and is discarded; the
+    search must still give it (the checked distribution is remembered, the warning is not)."""
+    text = (
+        "mdp\nmodule m\n  x : [0..5] init 0;\n  [] x<4 -> 0.5:(x'=x+1) + 0.5:(x'=0);\n"
+        "  [] x=4 -> 0.3333334:(x'=0) + 0.3333334:(x'=1) + 0.3333334:(x'=x-2);\nendmodule\n"
+    )
+    searched, enumerated, calls = build_both(monkeypatch, SourceText(text, "n.nm"))
+    assert_same_model(searched, enumerated)
+    assert calls == [None] and len(searched.warnings) == 1
+
+
+# windows of keys from small frontiers, against breadth-first search ------------------------------
+
+
+def build_windowed(monkeypatch: pytest.MonkeyPatch, source: SourceText, max_states: int):
+    """The model (or its error) by breadth-first search alone, and with windows of keys."""
+    results = []
+    for window_min in (1 << 62, 1):
+        calls: list[int | None] = []
+        original = explore._Explorer._expand_window
+
+        def counted(self, *args, original=original, calls=calls):
+            result = original(self, *args)
+            calls.append(None if result is None else result[1])
+            return result
+
+        with monkeypatch.context() as patch:
+            patch.setattr(explore, "ENUMERATE_LIMIT", 0)
+            patch.setattr(explore, "WINDOW_MIN", window_min)
+            patch.setattr(explore._Explorer, "_expand_window", counted)
+            try:
+                results.append(load_model(source, max_states=max_states, fast_path=False))
+            except RidegenError as e:
+                results.append(e.format())
+        results.append(calls)
+    searched, search_calls, windowed, window_calls = results
+    assert search_calls == []
+    return searched, windowed, window_calls
+
+
+COUNTER = "mdp\nmodule m\n  x : [0..{high}] init 0;\n{commands}\nendmodule\n"
+DEEP = {  # commands over x, the state limit, and whether some windows are discarded
+    "the state limit": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);", 30_000, False),
+    "the end of the chain": ("[] x<7000 -> 0.5:(x'=x+1) + 0.5:(x'=x+3);", 10**6, False),
+    "an error on the way": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=5000 -> (x'=x-N);",
+                            10**6, True),
+    "an error past the limit": ("[] x<N -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=9000 -> (x'=x-N);",
+                                8000, True),
+    "an error never reached": (
+        "[] x<3000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n[] x=3005 -> (x'=x-N);", 10**6, True
+    ),
+    "a warning on the way": (
+        "[] x<4000 & x!=2500 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=2500 -> 0.3333334:(x'=x+1) + 0.3333334:(x'=x+2) + 0.3333334:(x'=x+3);", 10**6, True
+    ),
+    "a warning never reached": (
+        "[] x<4000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=4005 -> 0.3333334:(x'=x+1) + 0.3333334:(x'=x+2) + 0.3333334:(x'=x+3);", 10**6, True
+    ),
+    "inexact arithmetic never reached": (
+        "[] x<4000 -> 0.5:(x'=x+1) + 0.5:(x'=x+2);\n"
+        "[] x=4010 -> x/4010*pow(2.0,-0.5):(x'=1) + 1-x/4010*pow(2.0,-0.5):true;", 10**6, True
+    ),
+    "back and forth": ("[] x<N -> 0.5:(x'=x+1) + 0.25:(x'=max(x-5, 0)) + 0.25:(x'=x+700);",
+                       20_000, False),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("what", sorted(DEEP))
+def test_windows_of_keys_are_breadth_first_search(
+    monkeypatch: pytest.MonkeyPatch, what: str
+) -> None:
+    commands, max_states, discarded = DEEP[what]
+    text = COUNTER.format(high=10**12, commands=commands.replace("N", str(10**12)))
+    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "w.nm"), max_states)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    assert any(c is not None and c > 1 for c in calls)  # windows did layers at once
+    assert (None in calls) == discarded
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_windows_of_keys_on_random_models(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
+    source = SourceText(random_prism_model(random.Random(seed)), f"random{seed}.nm")
+    searched, windowed, calls = build_windowed(monkeypatch, source, 10**6)
+    assert_same_model(searched, windowed)
+    assert calls
+
+
+@pytest.mark.parametrize("limit", [1, 40, 140, 10**6])
+def test_windows_of_keys_within_the_state_limit(
+    monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    source = SourceText(random_prism_model(random.Random(3)), "random3.nm")
+    searched, windowed, _ = build_windowed(monkeypatch, source, limit)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+
+
+def fraction_sums(num: np.ndarray, den: np.ndarray, starts: np.ndarray) -> list[Fraction]:
+    ends = np.append(starts[1:], len(num))
+    return [
+        sum((Fraction(int(num[i]), int(den[i])) for i in range(s, e)), Fraction(0))
+        for s, e in zip(starts, ends, strict=True)
+    ]
+
+
+@pytest.mark.parametrize(
+    "denominators",
+    [[1, 2, 3, 7, 10, 1 << 20, 999_983], [5, (1 << 30) + 3, (1 << 30) + 5], [(1 << 40) + 3, 3]],
+)
+def test_merge_exact_sums_as_fractions(denominators: list[int]) -> None:
+    """In numpy where it is safe, with Fractions where not, None where a sum overflows."""
+    rng = np.random.default_rng(len(denominators))
+    size = 5000
+    den = rng.choice(np.array(denominators, dtype=np.int64), size)
+    num = rng.integers(0, 1 << 20, size) % den
+    common = np.gcd(num, den)
+    num, den = num // common, den // common  # reduced, as the builder's fractions are
+    starts = np.flatnonzero(np.r_[True, rng.random(size - 1) < 0.4])
+    got_num, got_den = merge_exact(num, den, starts)
+    totals = fraction_sums(num, den, starts)
+    if any(t.denominator >= 1 << 62 or t.numerator >= 1 << 62 for t in totals):
+        assert got_num is None and got_den is None
+        return
+    assert got_num is not None and got_den is not None
+    assert [(int(a), int(b)) for a, b in zip(got_num, got_den, strict=True)] == [
+        (t.numerator, t.denominator) for t in totals
+    ]
+
+
+def test_unique_keys_as_numpy_gives_them() -> None:
+    rng = np.random.default_rng(1)
+    keys = rng.integers(0, 50, 1000)
+    assert np.array_equal(unique(keys), np.unique(keys))
+    pairs = np.ascontiguousarray(rng.integers(0, 3, (500, 2))).view([("a", "<i8"), ("b", "<i8")])
+    assert np.array_equal(unique(pairs.ravel()), np.unique(pairs.ravel()))
+    assert len(unique(keys[:0])) == 0
