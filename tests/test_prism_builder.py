@@ -850,3 +850,23 @@ def test_unique_keys_as_numpy_gives_them() -> None:
     pairs = np.ascontiguousarray(rng.integers(0, 3, (500, 2))).view([("a", "<i8"), ("b", "<i8")])
     assert np.array_equal(unique(pairs.ravel()), np.unique(pairs.ravel()))
     assert len(unique(keys[:0])) == 0
+
+
+def test_a_sparse_product_space_is_not_expanded_whole_while_windows_advance(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """8,001 reachable states of a million: windows take the search's layers thousands at a
+    time; expanding the whole space would hold a million states' choices in memory."""
+    text = (
+        "mdp\nmodule m\n  x : [0..999999] init 0;\n"
+        "  [a] x<8000 -> 0.5:(x'=x+1) + 0.5:(x'=max(x-1,0));\n  [b] x>=8000 -> true;\nendmodule\n"
+    )
+    calls = []
+    original = explore._Explorer._enumerate_rest
+    monkeypatch.setattr(
+        explore._Explorer,
+        "_enumerate_rest",
+        lambda self, *args: calls.append(1) or original(self, *args),
+    )
+    model = load_model(SourceText(text, "sparse.nm"), fast_path=False)
+    assert model.mdp.n_states == 8001 and calls == []

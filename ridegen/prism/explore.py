@@ -368,16 +368,16 @@ class _Explorer:
         frontier = keyset.add_new(layout.keys(layout.encode(init)))
         init_key = frontier[:1]
         chunks: list[_Chunk] = []
-        layers, enumerate_tried = 0, False
+        steps, enumerate_tried = 0, False
         product = math.prod(int(r) for r in layout.radix) if layout.k == 1 else None
         window = _Window(product)
         while len(frontier):
-            layers += 1
+            steps += 1  # a layer or a window: each costs numpy's fixed overhead once
             if (
                 not enumerate_tried
                 and product is not None
                 and product <= min(ENUMERATE_LIMIT, self.max_states)
-                and product <= max(8 * keyset.count, layers * LAYER_STATES)
+                and product <= max(8 * keyset.count, steps * LAYER_STATES)
             ):
                 enumerate_tried = True
                 rest = self._enumerate_rest(product, keyset, frontier)
@@ -388,8 +388,7 @@ class _Explorer:
             if window.fits(frontier):
                 advanced = self._expand_window(window, keyset, frontier, chunks)
                 if advanced is not None:
-                    frontier, done = advanced
-                    layers += done - 1
+                    frontier, _ = advanced
                     continue
             discovered: list[np.ndarray] = []
             for start in range(0, len(frontier), _BATCH):
