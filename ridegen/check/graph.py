@@ -90,10 +90,9 @@ def backward_reachable(
     keep = through[graph.source] & ~targets[graph.source]
     if choices is not None:
         keep &= choices[graph.choice]
-    kept_before = np.zeros(len(keep) + 1, dtype=np.int64)
-    np.cumsum(keep, out=kept_before[1:])
     goal = np.flatnonzero(targets)
-    indptr = np.append(kept_before[graph.start], kept_before[-1] + len(goal))
+    kept = kept_indptr(graph.start, keep)
+    indptr = np.append(kept, kept[-1] + len(goal))
     indices = np.concatenate([graph.source[keep], goal])
     reversed_graph = sp.csr_array(
         (np.ones(len(indices), dtype=np.float64), indices, indptr), shape=(n + 1, n + 1)
@@ -102,6 +101,13 @@ def backward_reachable(
     reached = np.zeros(n + 1, dtype=bool)
     reached[order] = True
     return reached[:n]
+
+
+def kept_indptr(indptr: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """The row pointers of a CSR structure after dropping the entries where ``kept`` is False."""
+    before = np.zeros(len(kept) + 1, dtype=np.int64)
+    np.cumsum(kept, out=before[1:])
+    return before[indptr]
 
 
 def prob0a(mdp: MDP, phi: np.ndarray, psi: np.ndarray) -> np.ndarray:

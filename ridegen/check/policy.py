@@ -22,7 +22,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from scipy.sparse.csgraph import breadth_first_order, dijkstra, reverse_cuthill_mckee
 
-from ridegen.check.graph import check_sets, prob0a, prob1a
+from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.mdp import MDP
 
 DIRECT_SOLVE_STATES = 2000
@@ -125,9 +125,7 @@ def maybe_system(mdp: MDP, yes: np.ndarray, maybe: np.ndarray) -> MaybeSystem:
         np.float64
     )
     keep = maybe[target]
-    kept_before = np.zeros(len(keep) + 1, dtype=np.int64)
-    np.cumsum(keep, out=kept_before[1:])
-    indptr = kept_before[rows.indptr]
+    indptr = kept_indptr(rows.indptr, keep)
     matrix = sp.csr_array(
         (rows.data[keep], local[target[keep]], indptr), shape=(len(choices), len(states))
     )
@@ -200,7 +198,7 @@ def most_probable_policy(system: MaybeSystem, allowed: np.ndarray | None = None)
     direct_rows = np.flatnonzero(direct)
     # Grouped by successor without summing repeated edges (-log p must not add up).
     kept = sp.csr_array(
-        (matrix.data[entries], matrix.indices[entries], _kept_indptr(matrix.indptr, entries)),
+        (matrix.data[entries], matrix.indices[entries], kept_indptr(matrix.indptr, entries)),
         shape=matrix.shape,
     )
     columns = kept.tocsc()
@@ -223,13 +221,6 @@ def most_probable_policy(system: MaybeSystem, allowed: np.ndarray | None = None)
     rows = system.first_row((score > 0) & (score == best[system.row_state]))
     rows[predecessor < 0] = -1
     return rows
-
-
-def _kept_indptr(indptr: np.ndarray, kept: np.ndarray) -> np.ndarray:
-    """The row pointers of a CSR matrix after dropping the entries where ``kept`` is False."""
-    before = np.zeros(len(kept) + 1, dtype=np.int64)
-    np.cumsum(kept, out=before[1:])
-    return before[indptr]
 
 
 def max_policy(system: MaybeSystem, x: np.ndarray, tolerance: float) -> tuple[np.ndarray, bool]:
