@@ -515,6 +515,8 @@ def test_a_repeated_property_that_cannot_be_paired_is_refused(tmp_path: Path) ->
         f'{log}:{result}:1: error: PRISM\'s output has 2 results for Pmax=? [ F "R2" ] (lines '
         f"114 and {result}), but the properties check it once (line 4): occurrences are paired "
         "in order, and this one has no ridegen property\n"
+        f"{result:>5} | Result: 0.56 (exact floating point)\n"
+        "      | ^\n"
     ), err
     # an -exportresults table repeating it is refused the same way
     table = tmp_path / "repeated.txt"
@@ -524,6 +526,7 @@ def test_a_repeated_property_that_cannot_be_paired_is_refused(tmp_path: Path) ->
     code, _, err = run("diff", *FIG3, str(table))
     last = len(table.read_text().splitlines())
     assert code == 2 and err.startswith(f"{table}:{last}:1: error: PRISM's output has 2 results")
+    assert f"\n{last:>5} | 0.56\n      | ^\n" in err, err
 
 
 def test_a_model_error_caused_by_a_constant_from_prisms_output_names_it(tmp_path: Path) -> None:

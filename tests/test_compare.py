@@ -314,14 +314,18 @@ def test_repeated_properties_pair_in_order_and_unpaired_ones_are_named() -> None
         (mine[1], prisms[0], None),
         (mine[2], prisms[2], 2),
     ]
-    assert unpaired_occurrences(pairs, "prism.log") is None
+    lines = ["" for _ in range(30)]
+    lines[29] = "  Result: 0.75"
+    output = PrismOutput(kind="log", form="log", results=prisms, name="prism.log", lines=lines)
+    assert unpaired_occurrences(pairs, output) is None
     pairs = pair_results(mine, prisms[:2])
-    error = unpaired_occurrences(pairs, "prism.log")
+    error = unpaired_occurrences(pairs, output)
     assert error is not None and "is checked 2 times for K=1" in error.message
     assert "PRISM's output has 1 result for it (line 20)" in error.message
     pairs = pair_results(mine[:2], prisms)
-    error = unpaired_occurrences(pairs, "prism.log")
-    assert error is not None and (error.file, error.line) == ("prism.log", 30)
+    error = unpaired_occurrences(pairs, output)
+    assert error is not None and (error.file, error.line, error.column) == ("prism.log", 30, 3)
+    assert error.source_line == "  Result: 0.75"
     assert error.message.startswith(
         'PRISM\'s output has 2 results for Pmax=? [ F "R2" ] for K=1 (lines 20 and 30), but the '
         "properties check it once"

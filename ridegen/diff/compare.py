@@ -535,7 +535,7 @@ def _occurrences(ours: list[OurResult], keys: list[str | None]) -> list[list[int
     return found
 
 
-def unpaired_occurrences(pairs: list[Pair], output_name: str | None) -> RidegenError | None:
+def unpaired_occurrences(pairs: list[Pair], output: PrismOutput) -> RidegenError | None:
     """The error for a property checked a different number of times by ridegen and PRISM for
     the same constants: occurrences pair in order, so one is left over (None if none is)."""
 
@@ -584,14 +584,16 @@ def unpaired_occurrences(pairs: list[Pair], output_name: str | None) -> RidegenE
             ]
             ours_lines = _lines([p.ours.line for p in group if p.ours is not None])
             lines = _lines([r.line for r in [*(p.theirs for p in group), *extra] if r])
+            column, source_line = output.excerpt(theirs.line)
             return RidegenError(
                 f"PRISM's output has {_results(len(group) + len(extra))} for "
                 f"{theirs.text or theirs.name}{_for(theirs.constants)} ({lines}), but the "
                 f"properties check it {_times(len(group))} ({ours_lines}): occurrences are "
                 "paired in order, and this one has no ridegen property",
-                file=output_name,
+                file=output.name,
                 line=theirs.line,
-                column=1,
+                column=column,
+                source_line=source_line,
                 hint=_SAME_FILES,
             )
     return None
@@ -906,7 +908,7 @@ def diff_report(
         raise RidegenError(f"--tol must be a finite number >= 0, found {tol}")
     pairs = pair_results(ours, output.results)
     stopped = output.model_error is not None or any(r.incomplete for r in output.results)
-    unpaired = None if stopped else unpaired_occurrences(pairs, output.name)
+    unpaired = None if stopped else unpaired_occurrences(pairs, output)
     if unpaired is not None:
         raise unpaired
     rows = []

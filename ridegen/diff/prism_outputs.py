@@ -99,6 +99,15 @@ class PrismOutput:
     """(line, column of the state, column of the action) of each strategy entry."""
     constant_positions: dict[tuple[str, str], tuple[int, int]] = field(default_factory=dict)
     """(name, value as written) -> (line, column) where PRISM's output first gives it."""
+    lines: list[str] = field(default_factory=list, repr=False)
+    """The file's lines, for excerpts in errors found after reading (diff's pairing)."""
+
+    def excerpt(self, line: int) -> tuple[int, str | None]:
+        """The column where the text of ``line`` starts, and the line (None if unknown)."""
+        if not 1 <= line <= len(self.lines):
+            return 1, None
+        text = self.lines[line - 1]
+        return len(text) - len(text.lstrip()) + 1, text
 
     def constant_values(self) -> list[dict[str, ConstantValue]]:
         """The distinct constant values PRISM used, in order: what ridegen must check too."""
@@ -123,6 +132,12 @@ def read_prism_output(source: SourceText) -> PrismOutput:
     if lines:
         lines[0] = lines[0].lstrip("\ufeff")
     first = _first_nonblank(lines, 0)
+    output = _read_kind(lines, first, source)
+    output.lines = lines
+    return output
+
+
+def _read_kind(lines: list[str], first: int | None, source: SourceText) -> PrismOutput:
     if first is None:
         raise source.error(
             f"empty file: expected {EXPECTED_KINDS}",
