@@ -223,9 +223,11 @@ def end_components(system: MaybeSystem) -> np.ndarray:
         if np.array_equal(still, alive):
             break
         alive = still
-    # renumber the components 0..m-1
+    # renumber the components 0..m-1, in the order of their labels (below k: no sort needed)
     present = label >= 0
-    _, label[present] = np.unique(label[present], return_inverse=True)
+    used = np.zeros(k, dtype=bool)
+    used[label[present]] = True
+    label[present] = (np.cumsum(used) - 1)[label[present]]
     return label
 
 
