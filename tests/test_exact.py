@@ -112,8 +112,8 @@ def test_automatic_exactness_is_bounded() -> None:
         automatic = until(mdp, phi, psi, maximize=True)
         assert automatic.exact_values is not None
         np.testing.assert_allclose(automatic.values, gamblers_ruin(n, forward), atol=1e-12)
-    # a 16 x 16 grid walk with weights out of thousands: far too many bits
-    mdp, phi, psi = grid_walk(16, np.random.default_rng(0))
+    # a 64 x 64 grid walk with weights out of thousands: far too many bits
+    mdp, phi, psi = grid_walk(64, np.random.default_rng(0))
     automatic = until(mdp, phi, psi, maximize=True)
     assert automatic.exact_values is None
     assert automatic.precision.kind == "verified"
@@ -123,14 +123,32 @@ def test_automatic_exactness_is_bounded() -> None:
 
 
 def test_a_hopeless_exact_solve_stops_early() -> None:
-    """The exact solve of a 16 x 16 grid walk is on course for far more than its budget: it
-    stops after a few pivots, saying so, and the same grid with a budget it can meet (6 x 6)
-    is still solved exactly."""
-    mdp, phi, psi = grid_walk(16, np.random.default_rng(0))
+    """The exact solve of a 64 x 64 grid walk is predicted (from the determinant's size, which
+    the float LU gives) to cost far more than its budget: it stops before lifting, saying so,
+    and the same grid with a budget it can meet (6 x 6) is still solved exactly."""
+    mdp, phi, psi = grid_walk(64, np.random.default_rng(0))
     automatic = until(mdp, phi, psi, maximize=True)
-    assert re.search(r"predicted after \d+ of \d+ pivots", automatic.stats["exact_skipped"])
+    skipped = automatic.stats["exact_skipped"]
+    assert re.search(r"predicted for a chain of \d+ states whose determinant has \d+ bits", skipped)
+    assert automatic.stats["exact_seconds"] < 1.0
     mdp, phi, psi = grid_walk(6, np.random.default_rng(1))
     assert until(mdp, phi, psi, maximize=True).exact_values is not None
+
+
+def test_a_solve_over_its_budget_stops_where_it_is() -> None:
+    """A 24 x 24 grid walk is predicted within four budgets of 2e7 bits, so it starts, and
+    stops once the bits it has counted exceed the budget: the same place every time."""
+    mdp, phi, psi = grid_walk(24, np.random.default_rng(0))
+    yes, no = prob1e(mdp, phi, psi), prob0a(mdp, phi, psi)
+    system = maybe_system(mdp, yes, ~yes & ~no)
+    rows = until(mdp, phi, psi, True, exact=False).policy[system.states]
+    local = np.searchsorted(system.choices, rows)
+    messages = []
+    for _ in range(2):
+        with pytest.raises(ExactTooCostly, match=r"\(stopped (lifting|reconstructing) ") as e:
+            solve_exact(mdp, yes, system, local, True, budget=20_000_000)
+        messages.append(str(e.value))
+    assert messages[0] == messages[1]
 
 
 def test_the_budget_and_insisting() -> None:

@@ -295,12 +295,8 @@ def _exact(
         stats["exact_skipped"] = "a reward is not a short decimal"
         return None
     cost = iter(costs)
-    exact_rows: list[exact_solver.Row | None] = [
-        None if excluded else (coefficients, next(cost))
-        for (coefficients, _), excluded in zip(
-            exact_solver.exact_rows(mdp, target, system), risky.tolist(), strict=True
-        )
-    ]
+    constants = [Fraction(0) if excluded else next(cost) for excluded in risky.tolist()]
+    exact_rows = exact_solver.integer_rows(mdp, target, system, constants, allowed=~risky)
     budget = None if exact else exact_solver.AUTO_EXACT_BUDGET
     try:
         return exact_solver.improve_exact(exact_rows, system, rows, maximize, budget)
