@@ -3,6 +3,7 @@ engine: random sparse chains, stiff chains, road maps, consensus, rewards."""
 
 from __future__ import annotations
 
+import json
 import random
 from fractions import Fraction
 
@@ -13,6 +14,7 @@ from click.testing import CliRunner
 from references import QVBS, storm_values_by_valuation
 
 from ridegen.check import exact as exact_solver
+from ridegen.check.checker import Options, check_property
 from ridegen.check.exact import (
     Budget,
     ChainValues,
@@ -317,8 +319,6 @@ def test_consensus_against_storm_exact() -> None:
     model = load_model(read_source(path), {"K": "8"})
     for text in ('Pmin=? [ F "finished"&"all_coins_equal_1" ]', 'R{"steps"}max=? [ F "finished" ]'):
         prop = parse_property_text(text, model)[0]
-        from ridegen.check.checker import Options, check_property
-
         result = check_property(prop, Options(exact=True))
         assert result.error is None and result.exact_values is not None
         theirs = storm_values_by_valuation(path, text, exact=True, constants={"K": 8})
@@ -372,8 +372,6 @@ def test_a_long_forced_exact_solve_reports_progress(
 
 
 def _without_times(text: str) -> dict:
-    import json
-
     data = json.loads(text)
 
     def strip(value):
