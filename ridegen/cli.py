@@ -153,7 +153,10 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
         click.option(
             "--exact/--no-exact",
             default=None,
-            help="Exact rational results (default: when the model is exact and small enough).",
+            help=(
+                "Exact rational results (default: when the model is exact and the exact solve"
+                " is cheap; --exact insists, with progress on stderr)."
+            ),
         ),
         click.option(
             "--max-states",
