@@ -64,6 +64,7 @@ def run(tree: Path, model: Path, timeout: float) -> dict | None:
         done = subprocess.run(
             [sys.executable, "-c", WORKER, str(model), PROPERTY],
             env=env,
+            cwd=tree,  # python -c puts the working directory first on the path
             capture_output=True,
             text=True,
             timeout=timeout,

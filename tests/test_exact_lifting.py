@@ -162,6 +162,23 @@ def test_huge_denominators_take_python_integers() -> None:
     assert lifted(rows, chosen) == eliminated(rows, chosen)
 
 
+def test_numbers_beyond_doubles_go_to_the_elimination() -> None:
+    """Probabilities over 3^330 (523 bits): no double holds them, so no lifting."""
+    denominator = 3**330
+    n = 6
+    choices = [
+        (s, "go", {s: F(denominator // 3 + s, denominator), s + 1: F(1, 2),
+                   n + 1: F(1, 2) - F(denominator // 3 + s, denominator)})
+        for s in range(n)
+    ]  # fmt: skip
+    choices += [(n, "stay", {n: F(1)}), (n + 1, "stay", {n + 1: F(1)})]
+    mdp = MDP.from_choices(n + 2, choices, initial_state=0)
+    rows, chosen, _ = reach_rows(mdp, n)
+    with pytest.raises(LiftingStalled, match="beyond doubles"):
+        lift(IntegerChain(rows, chosen, n), Budget(None), Progress(False))
+    assert solve_chain(rows, chosen).fractions() == eliminated(rows, chosen)
+
+
 def test_verification_rejects_a_wrong_candidate() -> None:
     rng = np.random.default_rng(11)
     mdp = random_chain(rng, 25)

@@ -228,6 +228,9 @@ INT64_SAFE = 1 << 62
 SMALL = 1 << 60
 """Row scales below this keep the lifting's residual update in int64 (|A| row sums < 2^61)."""
 
+DOUBLE_ROOM = 1 << 500
+"""Lifting needs the chain's numbers, their squares and its residuals as doubles: below this."""
+
 
 def _packed(values: list[int]) -> np.ndarray:
     """int64 where every value is below 2^62 in size (room for one addition), else objects."""
@@ -526,6 +529,9 @@ def solve_chain(
 def lift(chain: IntegerChain, budget: Budget, progress: Progress) -> ChainValues:
     """Numeric lifting (see the module docstring); every answer is verified exactly."""
     n = chain.n
+    largest = max(abs(v) for v in (*chain.scale.tolist(), *chain.constant.tolist(), 1))
+    if largest >= DOUBLE_ROOM:
+        raise LiftingStalled(f"numbers of {largest.bit_length()} bits are beyond doubles")
     try:
         factors = splu(chain.float_matrix)
     except RuntimeError as e:  # exactly singular in doubles
@@ -598,7 +604,7 @@ def lift(chain: IntegerChain, budget: Budget, progress: Progress) -> ChainValues
         if lifted >= next_check or lifted >= guaranteed:
             next_check = lifted + max(64, lifted // 4)
             values = _candidate(
-                digits, widths, lifted, probe, hadamard, lifted >= guaranteed, budget
+                digits, widths, lifted, probe, hadamard, lifted >= guaranteed, budget, progress
             )
             if values is not None:
                 if chain.verify(values):
@@ -619,6 +625,7 @@ def _candidate(
     hadamard: int,
     bounded: bool,
     budget: Budget,
+    progress: Progress,
 ) -> ChainValues | None:
     """Rationals from the dyadic approximation, or None if it does not determine them yet.
 
@@ -634,6 +641,7 @@ def _candidate(
         if found is None:
             return None
         denominator = found[1]
+    progress.report(f"reconstructing {len(digits[0])} values from {lifted} bits")
     budget.activity = f"stopped reconstructing {len(digits[0])} values at {lifted} bits"
     budget.charge_entries(len(digits[0]), denominator.bit_length() if not bounded else lifted)
     approximations = _assemble(digits, widths, len(digits[0]))
