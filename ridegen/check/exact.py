@@ -52,15 +52,16 @@ AUTO_EXACT_STATES = 20_000
 """exact=None tries exact values only up to this many maybe states (beyond, the integer rows
 and a second LU would add a fifth to the float solve where the numbers are large) ..."""
 
-AUTO_EXACT_BUDGET = 700_000_000
+AUTO_EXACT_BUDGET = 400_000_000
 """... and gives up once its counted work exceeds this many bits (:class:`Budget`: bits lifted
-per state, products and gcds weighted by their size), about 0.7 s here. The size of the
-numbers, not the number of states, decides the cost: consensus at K=256 (32,784 states,
-denominators like 4080) costs 0.2 s, while on road grids with trial counts out of 500 the values
-of 1,193 maybe states (denominators of 5,900 bits) cost 1.4e8 bits (0.2 s), of 2,061 states
-(10,000 bits) 6e8 (0.66 s), of 3,187 states (16,000 bits) 2e9 (2 s). The budget is counted, not
-timed, so the same model always gets the same answer; a solve predicted to need many times
-the budget does not start (:meth:`Budget.predict`)."""
+per state, products and gcds weighted by their size), about 0.4 s here (writing the fractions
+into --json costs about as much again). The size of the numbers, not the number of states,
+decides the cost: consensus at K=256 (32,784 states, denominators like 4080) costs 0.2 s, while
+on road grids with trial counts out of 500 the values of 1,593 maybe states (denominators of
+7,900 bits) cost 3e8 bits (0.37 s), of 2,061 states (10,000 bits) 6e8 (0.66 s), of 3,187
+states (16,000 bits) 2e9 (2 s). The budget is counted, not timed, so the same model always
+gets the same answer; a solve predicted to need many times the budget does not start
+(:meth:`Budget.predict`)."""
 
 
 HOPELESS = 4
