@@ -310,12 +310,12 @@ def road_map_mdp(k: int) -> MDP:
 
 @pytest.mark.parametrize("maximize", [True, False])
 def test_road_maps_equal_storms_exact_values(maximize: bool) -> None:
-    mdp = road_map_mdp(3)  # 96 states, denominators of hundreds of digits
+    mdp = road_map_mdp(6)  # 336 states, denominators of 1,500 bits
     phi, psi = mdp.labels["is_S"], mdp.labels["is_D"]
     result = until(mdp, phi, psi, maximize, exact=True)
     expected = [to_fraction(v) for v in storm_values(storm_mdp(mdp, phi, psi, True), maximize)]
     assert result.exact_values == expected
-    assert max(v.denominator for v in expected).bit_length() > 300
+    assert max(v.denominator for v in expected).bit_length() > 1000
 
 
 def test_a_road_map_of_thousands_of_states_is_exact_and_verified() -> None:
