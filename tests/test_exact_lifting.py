@@ -80,6 +80,15 @@ def reach_rows(mdp: MDP, goal: int):
     return rows, np.arange(system.n_states, dtype=np.int64), system
 
 
+def storm_chain_values(mdp: MDP, goal: int) -> list[Fraction]:
+    """Storm's exact P=? [ F goal ] on a one-choice model, from the model's own numbers."""
+    distributions = [mdp.exact_distribution(s) for s in range(mdp.n_states)]
+    psi = np.zeros(mdp.n_states, dtype=bool)
+    psi[goal] = True
+    model = storm_dtmc(distributions, np.ones(mdp.n_states, dtype=bool), psi)
+    return [to_fraction(v) for v in storm_values(model, True)]
+
+
 def eliminated(rows, chosen: np.ndarray) -> list[Fraction]:
     return solve_chain_exact(rows.fractions(), chosen.tolist(), len(chosen))
 
@@ -106,11 +115,7 @@ def test_larger_random_chains_equal_storms_exact_values() -> None:
         n = int(rng.integers(60, 120))
         mdp = random_chain(rng, n)
         rows, chosen, system = reach_rows(mdp, n)
-        distributions = [mdp.exact_distribution(s) for s in range(mdp.n_states)]
-        psi = np.zeros(mdp.n_states, dtype=bool)
-        psi[n] = True
-        model = storm_dtmc(distributions, np.ones(mdp.n_states, dtype=bool), psi)
-        expected = [to_fraction(v) for v in storm_values(model, True)]
+        expected = storm_chain_values(mdp, n)
         values = lifted(rows, chosen)
         assert [expected[s] for s in system.states] == values, case
 
@@ -155,11 +160,13 @@ def test_huge_denominators_take_python_integers() -> None:
         )
     choices += [(n, "stay", {n: F(1)}), (n + 1, "stay", {n + 1: F(1)})]
     mdp = MDP.from_choices(n + 2, choices, initial_state=0)
-    rows, chosen, _ = reach_rows(mdp, n)
+    rows, chosen, system = reach_rows(mdp, n)
     assert rows.data.dtype == object
     chain = IntegerChain(rows, chosen, n)
     assert not chain.small
-    assert lifted(rows, chosen) == eliminated(rows, chosen)
+    values = lifted(rows, chosen)
+    assert values == eliminated(rows, chosen)
+    assert values == [storm_chain_values(mdp, n)[s] for s in system.states]
 
 
 def test_numbers_beyond_doubles_go_to_the_elimination() -> None:
@@ -173,10 +180,11 @@ def test_numbers_beyond_doubles_go_to_the_elimination() -> None:
     ]  # fmt: skip
     choices += [(n, "stay", {n: F(1)}), (n + 1, "stay", {n + 1: F(1)})]
     mdp = MDP.from_choices(n + 2, choices, initial_state=0)
-    rows, chosen, _ = reach_rows(mdp, n)
+    rows, chosen, system = reach_rows(mdp, n)
     with pytest.raises(LiftingStalled, match="beyond doubles"):
         lift(IntegerChain(rows, chosen, n), Budget(None), Progress(False))
-    assert solve_chain(rows, chosen).fractions() == eliminated(rows, chosen)
+    values = solve_chain(rows, chosen).fractions()
+    assert values == [storm_chain_values(mdp, n)[s] for s in system.states]
 
 
 def test_verification_rejects_a_wrong_candidate() -> None:
