@@ -506,3 +506,47 @@ def test_exact_results_beyond_4300_digits_are_printed(tmp_path: Path) -> None:
     props.write_text(prop + "\n")
     code, out, err = run("diff", str(model), str(props), str(log))
     assert code == 0 and "1 agree" in out, out + err
+
+
+def test_why_an_exact_model_got_floating_results_is_noted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the default does not try exact values on a model with exact probabilities (too
+    many maybe states, or over its budget), the report says so and how to insist; a forced
+    mode, and a model of floating probabilities, get no such note."""
+    from ridegen.check import exact as exact_solver
+
+    prop = 'Pmax=? [ !"is_R3" U "is_R2" ]'
+    model = str(MODELS / "fig3.nm")
+    code, out, _ = run("check", model, "--prop", prop)
+    assert code == 0 and "exact:" in out and "floating point only" not in out
+    monkeypatch.setattr(exact_solver, "AUTO_EXACT_STATES", 1)
+    code, out, _ = run("check", model, "--prop", prop)
+    assert code == 0, out
+    maybe = int(re.search(r"maybe = (\d+)", out).group(1))  # type: ignore[union-attr]
+    note = (
+        f"Note: floating point only: {maybe} maybe states, more than the 1 the default tries "
+        "exactly (--exact computes them anyway)\n"
+    )
+    assert note in out and "(exact:" not in out
+    entry = check_json(model, "--prop", prop)["properties"][0]
+    assert entry["notes"] == [note[len("Note: ") : -1]] and "result_exact" not in entry
+    code, out, _ = run("check", model, "--prop", prop, "--exact")
+    assert code == 0 and "floating point only" not in out and "(exact:" in out
+    code, out, _ = run("check", model, "--prop", prop, "--no-exact")
+    assert code == 0 and "floating point only" not in out
+    monkeypatch.setattr(exact_solver, "AUTO_EXACT_STATES", 10**6)
+    monkeypatch.setattr(exact_solver, "AUTO_EXACT_BUDGET", 1)
+    code, out, _ = run("check", model, "--prop", prop)
+    assert code == 0 and "Note: floating point only: exact values would need more than 1 bit" in out
+    assert "(--exact computes them anyway)" in out
+    floats = tmp_path / "floats.nm"
+    floats.write_text(
+        "mdp\nmodule m\n  x : [0..2] init 0;\n  [a] x=0 -> 0.3:(x'=1) + 0.7:(x'=2);\n"
+        '  [] x>0 -> true;\nendmodule\nlabel "is_R2" = x=1;\nlabel "is_R3" = false;\n'.replace(
+            "0.3", "pow(0.09, 0.5)"
+        ).replace("0.7", "1-pow(0.09, 0.5)")
+    )
+    code, out, err = run("check", str(floats), "--prop", prop)
+    assert code == 0, err
+    assert "floating-point probabilities" in out and "floating point only" not in out

@@ -171,6 +171,11 @@ def test_exact_is_not_tried_on_large_models() -> None:
     mdp, phi, psi = chain_mdp(n, 0.5)
     result = until(mdp, phi, psi, maximize=True)
     assert result.exact_values is None and "exact_seconds" not in result.stats
+    assert result.stats["exact_skipped"] == (
+        f"{n - 1} maybe states, more than the {AUTO_EXACT_STATES} the default tries exactly "
+        "(--exact computes them anyway)"
+    )
+    assert "exact_skipped" not in until(mdp, phi, psi, maximize=True, exact=False).stats
 
 
 def test_exact_needs_exact_probabilities() -> None:
@@ -178,4 +183,5 @@ def test_exact_needs_exact_probabilities() -> None:
     phi, psi = random_sets(np.random.default_rng(1), 50, eventually=True)
     with pytest.raises(RidegenError, match="exact transition probabilities"):
         until(mdp, phi, psi, maximize=True, exact=True)
-    assert until(mdp, phi, psi, maximize=True).exact_values is None
+    floats = until(mdp, phi, psi, maximize=True)
+    assert floats.exact_values is None and "exact_skipped" not in floats.stats

@@ -221,6 +221,14 @@ def worth_trying(mdp: MDP, system: MaybeSystem) -> bool:
     return mdp.exact is not None and system.n_states <= AUTO_EXACT_STATES
 
 
+def skipped_by_size(system: MaybeSystem) -> str:
+    """Why exact=None did not try a model with exact probabilities (``stats["exact_skipped"]``)."""
+    return (
+        f"{system.n_states} maybe states, more than the {AUTO_EXACT_STATES} the default tries "
+        "exactly (--exact computes them anyway)"
+    )
+
+
 # ----------------------------------------------------------------------------------------------
 # The system on integers
 

@@ -160,8 +160,10 @@ def until(
         try:
             certified = exact_solver.solve_exact(mdp, yes, system, rows, maximize, budget)
         except exact_solver.ExactTooCostly as e:
-            stats["exact_skipped"] = str(e)
+            stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
         stats["exact_seconds"] = time.perf_counter() - clock
+    elif exact is None and mdp.exact is not None:
+        stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     if certified is not None:
         stats["exact_improvements"] = certified.improvements
         rows = certified.rows

@@ -223,6 +223,8 @@ def reachability_reward(
             exact_values = exact_solver.all_values(certified, system, outside)
             values = np.array([float(v) for v in exact_values])
             precision = exact_solver.precision(certified)
+    elif exact is None and mdp.exact is not None:
+        stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     policy[system.states] = system.choices[rows]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats)  # fmt: skip
@@ -301,7 +303,7 @@ def _exact(
     try:
         return exact_solver.improve_exact(exact_rows, system, rows, maximize, budget)
     except exact_solver.ExactTooCostly as e:
-        stats["exact_skipped"] = str(e)
+        stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
         return None
 
 
