@@ -84,8 +84,26 @@ class Layout:
         return np.add.reduceat(scaled, self.starts, axis=1)
 
     def decode(self, words: np.ndarray) -> np.ndarray:
-        spread = words[:, self.word]
-        return (spread // self.stride) % self.radix + self.low
+        """The variable values of states (n x variables, column-major: expressions read a
+        column at a time). Each word is divided down variable by variable, last first, by
+        a scalar radix, which numpy divides several times faster than by an array of them;
+        what is left is the group's first variable."""
+        values = np.empty((len(words), len(self.radix)), dtype=np.int64, order="F")
+        for w, group in enumerate(self.groups):
+            rest = np.array(words[:, w], dtype=np.int64)
+            quotient = np.empty_like(rest)
+            for i in reversed(group[1:]):
+                column = values[:, i]
+                r = int(self.radix[i])
+                np.floor_divide(rest, r, out=quotient)
+                np.multiply(quotient, r, out=column)
+                np.subtract(rest, column, out=column)
+                if self.low[i]:
+                    column += self.low[i]
+                rest, quotient = quotient, rest
+            first = group[0]
+            np.add(rest, self.low[first], out=values[:, first])
+        return values
 
     def keys(self, words: np.ndarray) -> np.ndarray:
         if self.k == 1:
