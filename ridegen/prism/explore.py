@@ -284,23 +284,47 @@ class _Chunk:
 
     @staticmethod
     def of(
-        keys: np.ndarray, words: np.ndarray, expanded: list[tuple[_ChoiceSet, int]], layout: Layout
+        keys: np.ndarray,
+        words: np.ndarray,
+        expanded: list[tuple[_ChoiceSet, int]],
+        layout: Layout,
     ) -> list[_Chunk]:
-        """The chunks of the choices expanded over the states of keys (their words beside)."""
+        """The chunks of the choices expanded over the states of keys (their words beside),
+        each choice's branches in the MDP's order: by target, repeated targets merged (their
+        probabilities added in the order of the updates). Done here, a batch at a time, the
+        assembly only places them; a chunk whose exact sums overflow has no exact values."""
         chunks = []
         for choices, action in expanded:
             counts = choices.bcount
             targets = layout.keys(words[np.repeat(choices.rows, counts)] + choices.delta)
-            actions = np.full(len(counts), action, dtype=np.int32)
+            prob, num, den = choices.prob, choices.num, choices.den
+            order = _branch_order(choices.bstart, counts, targets, layout.k)
+            if order is not None:
+                targets, prob = targets[order], prob[order]
+                if num is not None and den is not None:
+                    num, den = num[order], den[order]
+                first = np.ones(len(targets), dtype=bool)
+                first[1:] = targets[1:] != targets[:-1]  # structured keys too
+                inner = choices.bstart[1:-1]
+                first[inner[inner < len(first)]] = True
+                if not first.all():
+                    starts = np.flatnonzero(first)
+                    targets = targets[starts]
+                    prob = np.add.reduceat(prob, starts)
+                    if num is not None and den is not None:
+                        num, den = merge_exact(num, den, starts)
+                    firsts = np.zeros(len(first) + 1, dtype=np.int64)
+                    np.cumsum(first, out=firsts[1:])
+                    counts = firsts[choices.bstart[1:]] - firsts[choices.bstart[:-1]]
             chunks.append(
                 _Chunk(
                     keys[choices.rows],
-                    actions,
+                    np.full(len(counts), action, dtype=np.int32),
                     counts,
                     targets,
-                    choices.prob,
-                    choices.num,
-                    choices.den,
+                    prob,
+                    num,
+                    den,
                 )
             )
         return chunks
@@ -360,6 +384,69 @@ def _take(s: _ChoiceSet, order: np.ndarray, exact: bool) -> _ChoiceSet:
         delta=s.delta[gather],
         cmds=s.cmds[order] if s.cmds is not None else None,
     )
+
+
+def _branch_order(
+    bstart: np.ndarray, counts: np.ndarray, targets: np.ndarray, words: int
+) -> np.ndarray | None:
+    """The order of the branches that sorts each choice's by target, stably (a repeated
+    target's branches stay in the order of their updates); None if every choice's targets
+    already rise. The choices are sorted in groups of the same number of branches, each
+    group as the rows of one matrix."""
+    if len(targets) < 2:
+        return None
+    size = int(counts[0])
+    if size == len(targets) // len(counts) and np.all(counts == size):  # a matrix of branches
+        if size == 1:
+            return None
+        matrix = targets.reshape(-1, size)
+        if words == 1 and np.all(matrix[:, 1:] > matrix[:, :-1]):
+            return None
+        by_target = np.argsort(matrix, axis=1, kind="stable")
+        by_target += np.arange(0, len(targets), size, dtype=np.int64)[:, None]
+        return by_target.ravel()
+    if words == 1:
+        falls = targets[1:] <= targets[:-1]
+        inner = bstart[1:-1]
+        falls[inner[(inner > 0) & (inner < len(targets))] - 1] = False
+        if not falls.any():
+            return None
+        choice_of = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
+        unsorted = np.zeros(len(counts), dtype=bool)
+        unsorted[choice_of[1:][falls]] = True
+    else:  # keys of several words compare as records: no <, so every choice is sorted
+        unsorted = counts > 1
+    order = np.arange(len(targets), dtype=np.int64)
+    for size in unique(counts[unsorted]).tolist():
+        group = np.flatnonzero(unsorted & (counts == size))
+        at = bstart[group][:, None] + np.arange(size, dtype=np.int64)
+        by_target = np.argsort(targets[at], axis=1, kind="stable")
+        order[at] = np.take_along_axis(at, by_target, axis=1)
+    return order
+
+
+class _StateIndex:
+    """Where keys are among the states' sorted keys: by a table over the keys' range where
+    that is at most a few times the number of states (one gather, not a binary search per
+    key), by searching otherwise."""
+
+    def __init__(self, keys: np.ndarray) -> None:
+        self.keys = keys
+        self.table: np.ndarray | None = None
+        self.low = 0
+        if keys.dtype == np.int64 and len(keys):
+            self.low = int(keys[0])
+            span = int(keys[-1]) - self.low + 1
+            if span <= 4 * len(keys) + 4096:
+                dtype = np.int32 if len(keys) <= np.iinfo(np.int32).max else np.int64
+                self.table = np.zeros(span, dtype=dtype)
+                self.table[keys - self.low] = np.arange(len(keys), dtype=dtype)
+
+    def of(self, found: np.ndarray) -> np.ndarray:
+        """The states of keys that are among them."""
+        if self.table is None:
+            return np.searchsorted(self.keys, found)
+        return self.table[found - self.low]
 
 
 @dataclass
@@ -1297,28 +1384,57 @@ class _Explorer:
     ) -> tuple[MDP, Rewards]:
         n = len(keys)
         exact = self.exact and all(c.num is not None or len(c.prob) == 0 for c in chunks)
-        src = _joined([np.searchsorted(keys, c.keys) for c in chunks], np.int64)
-        act = _joined([c.actions for c in chunks], np.int32)
-        counts = _joined([c.counts for c in chunks], np.int64)
-        target = _joined([np.searchsorted(keys, c.targets) for c in chunks], np.int64)
-        prob = _joined([c.prob for c in chunks], np.float64)
+        index = _StateIndex(keys)
+        chunks[:] = [c for c in chunks if len(c.keys)]
+        # Each state's choices come from one batch, in one run in each of its chunks: the
+        # choices are placed in the chunks' order (PRISM's within a state), their branches
+        # as they come (sorted and merged in _Chunk.of), each array written once.
+        choices_of = np.zeros(n, dtype=np.int64)
+        runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per chunk: heads, sources
+        for c in chunks:
+            src = index.of(c.keys)
+            heads = np.flatnonzero(np.concatenate(([True], src[1:] != src[:-1])))
+            lengths = np.diff(np.append(heads, len(src)))
+            choices_of[src[heads]] += lengths
+            runs.append((heads, lengths, src))
+        dead = np.flatnonzero(choices_of == 0)
+        choices_of[dead] = 1  # deadlocks: a self-loop, as PRISM does by default
+        choice_start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(choices_of, out=choice_start[1:])
+        del choices_of
+        n_choices = int(choice_start[-1])
+        act = np.zeros(n_choices, dtype=np.int32)
+        counts = np.ones(n_choices, dtype=np.int64)
+        free = choice_start[:-1].copy()  # each state's next choice
+        places: list[np.ndarray] = []
+        for c, (heads, lengths, src) in zip(chunks, runs, strict=True):
+            place = free[src] + (np.arange(len(src)) - np.repeat(heads, lengths))
+            free[src[heads]] += lengths
+            act[place] = c.actions
+            counts[place] = c.counts
+            places.append(place)
+        del free, runs
+        transition_start = np.zeros(n_choices + 1, dtype=np.int64)
+        np.cumsum(counts, out=transition_start[1:])
+        n_transitions = int(transition_start[-1])
+        target = np.empty(n_transitions, dtype=np.int64)
+        prob = np.empty(n_transitions, dtype=np.float64)
         num = den = None
         if exact:
-            num = _joined([c.num for c in chunks], np.int64)
-            den = _joined([c.den for c in chunks], np.int64)
-        chunks.clear()  # the caller's list: their arrays are copied above, free them now
-        # Deadlocks: states without any choice get a self-loop, as PRISM does by default.
-        has_choice = np.bincount(src, minlength=n) > 0
-        dead = np.flatnonzero(~has_choice)
+            num = np.empty(n_transitions, dtype=np.int64)
+            den = np.empty(n_transitions, dtype=np.int64)
+        chunks.reverse()  # the caller's list, emptied as the chunks are placed to free them
+        places.reverse()
+        while chunks:
+            self._place_branches(
+                chunks.pop(), places.pop(), transition_start, index, target, prob, num, den
+            )
         if len(dead):
-            src = np.concatenate([src, dead])
-            act = np.concatenate([act, np.zeros(len(dead), dtype=np.int32)])
-            counts = np.concatenate([counts, np.ones(len(dead), dtype=np.int64)])
-            target = np.concatenate([target, dead])
-            prob = np.concatenate([prob, np.ones(len(dead))])
-            if exact:
-                num = np.concatenate([num, np.ones(len(dead), dtype=np.int64)])
-                den = np.concatenate([den, np.ones(len(dead), dtype=np.int64)])
+            at = transition_start[choice_start[dead]]
+            target[at] = dead
+            prob[at] = 1.0
+            if num is not None and den is not None:
+                num[at] = den[at] = 1
             first_dead = self.layout.decode(self.layout.words(keys[dead[:3]]))
             shown = ", ".join(self._state_text(row) for row in first_dead)
             more = ", ..." if len(dead) > 3 else ""
@@ -1326,64 +1442,16 @@ class _Explorer:
                 f"deadlocks in {len(dead)} state{'s' if len(dead) != 1 else ''} ({shown}{more}), "
                 "fixed with self-loops as PRISM does"
             )
-        # Choices in state order (stable: each state's choices keep PRISM's order), and the
-        # branches of each choice by target, in one stable sort of the branches: ties (repeated
-        # targets) keep their order, as sorting the choices first and then the targets would.
-        # Arrays are replaced one at a time, to hold one copy at most.
-        n_choices = len(counts)
-        order = np.argsort(src, kind="stable")
-        src = src[order]
-        act = act[order]
-        rank = np.empty(n_choices, dtype=np.int64)
-        rank[order] = np.arange(n_choices, dtype=np.int64)
-        del order
-        choice = np.repeat(rank, counts)
-        del rank, counts
-        if n_choices * max(n, 1) < WORD_LIMIT:
-            pair = choice
-            pair *= n
-            pair += target
-            del choice, target
-            branch_order = np.argsort(pair, kind="stable")
-            pair = pair[branch_order]
-            first = np.ones(len(pair), dtype=bool)
-            np.not_equal(pair[1:], pair[:-1], out=first[1:])
-        else:
-            branch_order = np.lexsort((target, choice))
-            choice, target = choice[branch_order], target[branch_order]
-            first = np.ones(len(target), dtype=bool)
-            first[1:] = (choice[1:] != choice[:-1]) | (target[1:] != target[:-1])
-        prob = prob[branch_order]
-        if exact:
-            num = num[branch_order]
-            den = den[branch_order]
-        del branch_order
-        # Repeated targets merged.
-        starts = None if np.all(first) else np.flatnonzero(first)
-        del first
-        if starts is not None:
-            prob = np.add.reduceat(prob, starts)
-            if exact:
-                num, den = merge_exact(num, den, starts)
-                if num is None:
-                    exact = False
-        if n_choices * max(n, 1) < WORD_LIMIT:
-            if starts is not None:
-                pair = pair[starts]
-            choice = pair // max(n, 1)
-            target = pair - choice * n
-            del pair
-        elif starts is not None:
-            choice, target = choice[starts], target[starts]
-        del starts
-        counts = np.bincount(choice, minlength=n_choices)
+        del index
         # Exact models: each float is its exact value rounded once (summing rounded products
         # can pass 1 where the exact sum is 1). Others: each choice scaled back to sum to one.
-        prob = num / den if exact else _sum_to_one(prob, choice, len(counts))
-        choice_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(src, minlength=n), out=choice_start[1:])
-        transition_start = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(counts, out=transition_start[1:])
+        if num is not None and den is not None:
+            np.divide(num, den, out=prob)
+        else:
+            choice = np.repeat(np.arange(n_choices, dtype=np.int64), counts)
+            prob = _sum_to_one(prob, choice, n_choices)
+            del choice
+        del counts
         used = unique(act)
         remap = np.zeros(len(self.action_names), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
@@ -1413,6 +1481,33 @@ class _Explorer:
             mdp.state_names = state_names_from_comments(self.source.text, mdp.variables[0], values)
         mdp.validate()
         return mdp, self._rewards(mdp, values)
+
+    @staticmethod
+    def _place_branches(
+        c: _Chunk,
+        place: np.ndarray,
+        transition_start: np.ndarray,
+        index: _StateIndex,
+        target: np.ndarray,
+        prob: np.ndarray,
+        num: np.ndarray | None,
+        den: np.ndarray | None,
+    ) -> None:
+        """Write a chunk's branches where its choices are placed."""
+        if len(place) == 0:
+            return
+        first = transition_start[place]
+        at: slice | np.ndarray
+        if np.all(place[1:] - place[:-1] == 1):  # consecutive choices: one run of branches
+            at = slice(int(first[0]), int(first[0]) + len(c.targets))
+        else:
+            at = np.repeat(first - (np.cumsum(c.counts) - c.counts), c.counts)
+            at += np.arange(len(c.targets))
+        target[at] = index.of(c.targets)
+        prob[at] = c.prob
+        if num is not None and den is not None:
+            num[at] = c.num
+            den[at] = c.den
 
     def _label_array(
         self, expr: Expr, columns: Callable[[str], np.ndarray], values: np.ndarray
@@ -1528,10 +1623,6 @@ def state_names_from_comments(text: str, var: Variable, values: np.ndarray) -> l
     for x in set(column).difference(names):
         names[x] = f"({var.name}={var.show(int(x))})"
     return list(map(names.__getitem__, column))
-
-
-def _joined(arrays: list[np.ndarray], dtype: type) -> np.ndarray:
-    return np.concatenate(arrays) if arrays else np.zeros(0, dtype=dtype)
 
 
 def _sum_to_one(prob: np.ndarray, choice: np.ndarray, n_choices: int) -> np.ndarray:
