@@ -228,8 +228,8 @@ def merge_exact(
     fractions, reduced, are the same however they are computed.
     """
     lengths = np.diff(np.append(starts, len(num)))
-    out_num = num[starts].copy()
-    out_den = den[starts].copy()
+    out_num = num[starts]  # fancy indexing copies
+    out_den = den[starts]
     groups = np.flatnonzero(lengths > 1)
     slow = np.zeros(len(starts), dtype=bool)
     for j in range(1, int(lengths.max(initial=1))):
