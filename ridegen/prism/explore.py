@@ -1328,7 +1328,10 @@ class _Explorer:
             for m in range(len(self.module_names)):
                 if action not in self.alphabets[m]:
                     continue
-                found = self._instances(m, action, values)
+                if combined is None:
+                    found = self._instances(m, action, values)
+                else:
+                    found = self._instances_where(m, action, values, combined.rows)
                 combined = found if combined is None else self._product(combined, found)
                 if len(combined.rows) == 0:
                     break
@@ -1341,6 +1344,22 @@ class _Explorer:
         # Action by action, each in row order; not merged and sorted by row here: the stable
         # sort by state in _assemble puts each state's choices in PRISM's order.
         return list(zip(sets, actions, strict=True))
+
+    def _instances_where(
+        self, m: int, action: str, values: np.ndarray, rows: np.ndarray
+    ) -> _ChoiceSet:
+        """A module's instances of a synchronised action in the rows (ascending, repeated)
+        where the modules before it have some: as Storm does, a state where one module has
+        none is not looked at further, so the later modules' commands are not evaluated
+        there (nor their errors raised)."""
+        first = np.ones(len(rows), dtype=bool)
+        np.not_equal(rows[1:], rows[:-1], out=first[1:])
+        active = rows[first]
+        if len(active) == len(values):
+            return self._instances(m, action, values)
+        found = self._instances(m, action, values.T[:, active].T)  # column-major, as values
+        found.rows = active[found.rows]
+        return found
 
     def _product(self, a: _ChoiceSet, b: _ChoiceSet) -> _ChoiceSet:
         """Every choice of a combined with every command instance of b in the same state."""
