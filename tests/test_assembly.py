@@ -12,6 +12,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 from generators import random_prism_model
+from test_prism_builder import assert_same_model
 
 from ridegen.errors import SourceText
 from ridegen.prism import explore, load_model
@@ -68,13 +69,21 @@ def by_hand(mdp, batches: list) -> dict:
     keys = layout.keys(layout.encode(np.asarray(mdp.state_values, dtype=np.int64))).tolist()
     state_of = {key: s for s, key in enumerate(keys)}
     choices: dict[int, list] = {s: [] for s in range(len(keys))}
+    found_in: dict[int, int] = {}  # the batch a state's choices are from
     exact = True
-    for _, values, expanded in batches:
+    for number, (_, values, expanded) in enumerate(batches):
         words = layout.encode(values)
         row_keys = layout.keys(words).tolist()
         for cs, action in expanded:
             exact = exact and cs.num is not None
             for i, row in enumerate(cs.rows.tolist()):
+                state = state_of.get(row_keys[row])
+                if state is None:
+                    continue  # not reachable: expanded with the whole product space
+                if found_in.setdefault(state, number) != number:
+                    # expanded again: the first expansion was discarded (whole space, window)
+                    found_in[state] = number
+                    choices[state] = []
                 lo, hi = int(cs.bstart[i]), int(cs.bstart[i + 1])
                 targets = layout.keys(words[[row] * (hi - lo)] + cs.delta[lo:hi]).tolist()
                 branches = [
@@ -85,7 +94,7 @@ def by_hand(mdp, batches: list) -> dict:
                     )
                     for t, j in zip(targets, range(lo, hi), strict=True)
                 ]
-                choices[state_of[row_keys[row]]].append((action, branches))
+                choices[state].append((action, branches))
     choice_start, choice_action, target, prob, fractions = [0], [], [], [], []
     for s in range(len(keys)):
         for action, branches in choices[s] or [(0, [(s, 1.0, Fraction(1))])]:
@@ -137,11 +146,14 @@ def assert_assembled_by_hand(mdp, batches: list, action_names: list[str]) -> Non
         assert np.array_equal(mdp.transition_probability, scaled)
 
 
-def build_recorded(monkeypatch: pytest.MonkeyPatch, text: str, batch: int):
+def build_recorded(monkeypatch: pytest.MonkeyPatch, text: str, batch: int | None):
+    """The model built breadth-first in batches of so many states (None: as the explorer
+    chooses, with the whole product space or windows of keys), its batches, its actions."""
     with monkeypatch.context() as patch:
-        patch.setattr(explore, "ENUMERATE_LIMIT", 0)
-        patch.setattr(explore, "WINDOW_MIN", 1 << 40)
-        patch.setattr(explore, "_BATCH", batch)
+        if batch is not None:
+            patch.setattr(explore, "ENUMERATE_LIMIT", 0)
+            patch.setattr(explore, "WINDOW_MIN", 1 << 40)
+            patch.setattr(explore, "_BATCH", batch)
         batches = recorded_batches(patch)
         names: list[list[str]] = []
         original = explore._Explorer._assemble
@@ -155,20 +167,20 @@ def build_recorded(monkeypatch: pytest.MonkeyPatch, text: str, batch: int):
     return model, batches, names[0]
 
 
-@pytest.mark.parametrize("batch", [1, 3, 1 << 18])
+@pytest.mark.parametrize("batch", [1, 3, 1 << 18, None])
 @pytest.mark.parametrize("seed", range(12))
 def test_random_models_are_assembled_as_by_hand(
-    monkeypatch: pytest.MonkeyPatch, seed: int, batch: int
+    monkeypatch: pytest.MonkeyPatch, seed: int, batch: int | None
 ) -> None:
     text = random_prism_model(random.Random(seed))
     model, batches, names = build_recorded(monkeypatch, text, batch)
     assert_assembled_by_hand(model.mdp, batches, names)
 
 
-@pytest.mark.parametrize("batch", [1, 7, 1 << 18])
+@pytest.mark.parametrize("batch", [1, 7, 1 << 18, None])
 @pytest.mark.parametrize("text", [MERGED, DOUBLES], ids=["merged", "doubles"])
 def test_repeated_targets_and_deadlocks_are_assembled_as_by_hand(
-    monkeypatch: pytest.MonkeyPatch, text: str, batch: int
+    monkeypatch: pytest.MonkeyPatch, text: str, batch: int | None
 ) -> None:
     model, batches, names = build_recorded(monkeypatch, text, batch)
     assert_assembled_by_hand(model.mdp, batches, names)
@@ -266,3 +278,30 @@ def test_state_index_finds_keys_as_searching_does(keys: np.ndarray) -> None:
     assert (index.table is not None) == (keys[-1] - keys[0] < 100)
     found = np.random.default_rng(1).choice(keys, size=40)
     assert np.array_equal(index.of(found), np.searchsorted(keys, found))
+
+
+GRID = """mdp
+const int N = 24;
+module robot
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  [east]  x<N -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,N)) + 0.1:true;
+  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
+  [north] y<N -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,N)) + 0.1:true;
+  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
+endmodule
+"""
+
+
+def test_a_grid_is_assembled_alike_expanded_whole_or_by_layers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Expanded whole, a chunk holds a run of states; by layers, states far apart."""
+    whole, batches, names = build_recorded(monkeypatch, GRID, None)
+    assert len(batches) == 1  # the whole product space at once
+    assert_assembled_by_hand(whole.mdp, batches, names)
+    for batch in (1 << 18, 5):
+        layered, batches, names = build_recorded(monkeypatch, GRID, batch)
+        assert len(batches) >= 48  # a layer per distance from the corner, at least
+        assert_assembled_by_hand(layered.mdp, batches, names)
+        assert_same_model(whole, layered)
