@@ -3,10 +3,18 @@ or several, negative and large ranges, Booleans), and the keys sort as PRISM ord
 
 from __future__ import annotations
 
+import random
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
-from ridegen.prism.encoding import Layout, StateVariable
+from ridegen.errors import SourceText
+from ridegen.prism import ast
+from ridegen.prism import expressions as ex
+from ridegen.prism.ast import LocatedError
+from ridegen.prism.encoding import Layout, StateVariable, rational_arrays
+from ridegen.prism.parser import parse_expression
 
 LAYOUTS = {
     "one variable": [(0, 9)],
@@ -62,3 +70,84 @@ def test_decode_of_no_states() -> None:
     layout = layout_of(LAYOUTS["several words"])
     decoded = layout.decode(np.zeros((0, layout.k), dtype=np.int64))
     assert decoded.shape == (0, 4)
+
+
+# exact values of expressions over arrays ------------------------------------------------------
+
+
+def random_expression(rng: random.Random, depth: int) -> str:
+    if depth == 0 or rng.random() < 0.2:
+        return rng.choice(
+            ["x", "y", str(rng.randint(-9, 9)), f"{rng.randint(1, 9)}/{rng.randint(1, 9)}"]
+        )
+    a, b = random_expression(rng, depth - 1), random_expression(rng, depth - 1)
+    return rng.choice(
+        [
+            f"({a}+{b})", f"({a}-{b})", f"({a}*{b})", f"({a}/{b})", f"-({a})",
+            f"min({a},{b})", f"max({a},{b},{rng.randint(-3, 3)})", f"floor({a})", f"ceil({a})",
+        ]
+    )  # fmt: skip
+
+
+def by_fractions(expr, xs: list[int], ys: list[int]) -> list[Fraction] | None:
+    """The expression's values row by row, as the scalar evaluator gives them; None if one
+    is not exact (a division by zero gives a double)."""
+    values = []
+    for x, y in zip(xs, ys, strict=True):
+        try:
+            value = ex.evaluate(expr, lambda node, row={"x": x, "y": y}: row[node.name])
+        except LocatedError:  # ceil of an infinity, after a division by zero
+            return None
+        if not ex.is_exact(value):
+            return None
+        values.append(Fraction(value))
+    return values
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_rational_arrays_are_the_values_by_fractions(seed: int) -> None:
+    rng = random.Random(seed)
+    text = random_expression(rng, 4)
+    expr = parse_expression(SourceText(text, "expr"))
+    xs = [rng.randint(-5, 5) for _ in range(12)]
+    ys = [rng.randint(-5, 5) for _ in range(12)]
+    columns = {"x": np.array(xs, dtype=np.int64), "y": np.array(ys, dtype=np.int64)}
+    arrays = rational_arrays(expr, columns.__getitem__, 12)
+    expected = by_fractions(expr, xs, ys)
+    if arrays is None:  # a division by zero: these small numbers come nowhere near overflow
+        assert expected is None, text
+        return
+    num, den = arrays
+    assert expected is not None, text
+    assert np.all(den > 0)
+    assert [Fraction(int(a), int(b)) for a, b in zip(num, den, strict=True)] == expected, text
+    assert np.all(np.gcd(num, den) == 1)  # reduced, as Fractions are
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "x*4611686018427387903",  # beyond int64 on the way
+        "x/4611686018427387903 + y/4611686018427387902",
+        "b ? x : y",  # conditions are evaluated row by row
+        "pow(x, 2)",
+        "x/(y-y)",  # division by zero
+    ],
+)
+def test_rational_arrays_leave_what_they_cannot_tell_to_fractions(text: str) -> None:
+    expr = parse_expression(SourceText(text, "expr"))
+    columns = {
+        "x": np.array([3, 4], dtype=np.int64),
+        "y": np.array([1, 2], dtype=np.int64),
+        "b": np.array([True, False]),
+    }
+    assert rational_arrays(expr, columns.__getitem__, 2) is None
+
+
+def test_rational_arrays_leave_doubles_to_fractions() -> None:
+    """A double (folded from pow(2, 0.5), say) is not exact: the caller finds that too."""
+    root = ast.Binary("+", ast.Ident("x"), ast.Literal(2**0.5, "pow(2, 0.5)"))
+    assert rational_arrays(root, {"x": np.array([1])}.__getitem__, 1) is None
+    exact = ast.Binary("+", ast.Ident("x"), ast.Literal(Fraction(1, 2), "0.5"))
+    num, den = rational_arrays(exact, {"x": np.array([1, -2])}.__getitem__, 2)
+    assert num.tolist() == [3, -3] and den.tolist() == [2, 2]

@@ -212,8 +212,9 @@ endmodule
 
 
 def by_fractions(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every valuation evaluated afresh, every distribution summed with Fractions."""
+    """Every valuation evaluated afresh with Fractions, every distribution summed with them."""
     monkeypatch.setattr(explore._ExactMemo, "values", lambda self, rows, evaluate: evaluate(rows))
+    monkeypatch.setattr(explore, "rational_arrays", lambda expr, column, n: None)
     monkeypatch.setattr(explore, "_SUM_LIMIT", 0.0)
 
 
@@ -238,6 +239,30 @@ def test_exact_state_dependent_probabilities_as_by_fractions(
     with monkeypatch.context() as patch:
         by_fractions(patch)
         assert_same_model(model, load_model(source))
+
+
+@pytest.mark.parametrize("what", ["rising odds", "large denominators"])
+def test_more_valuations_than_are_remembered_stay_exact(
+    monkeypatch: pytest.MonkeyPatch, what: str
+) -> None:
+    """Past _EXACT_MEMO_LIMIT valuations in a batch, too many to evaluate one by one with
+    Fractions, array arithmetic on fractions still gives the exact values; where it cannot
+    ("large denominators": 2147483647 * 2147483629 passes int64 on the way), the model's
+    probabilities are doubles, as they were."""
+    source = SourceText(STATE_DEPENDENT[what], f"{what}.nm")
+    with monkeypatch.context() as patch:
+        by_fractions(patch)
+        reference = load_model(source)
+    assert reference.mdp.exact is not None
+    monkeypatch.setattr(explore, "_EXACT_MEMO_LIMIT", 3)
+    model = load_model(source)
+    if what == "rising odds":
+        assert_same_model(model, reference)
+    else:
+        assert model.mdp.exact is None
+    with monkeypatch.context() as patch:
+        patch.setattr(explore, "rational_arrays", lambda expr, column, n: None)
+        assert load_model(source).mdp.exact is None  # as before: doubles
 
 
 def test_exact_state_dependent_probabilities_against_storm(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ PRISM's order of states. Exact probabilities travel as int64 numerator/denominat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -257,3 +258,88 @@ def merge_exact(
             return None, None
         out_num[g], out_den[g] = total.numerator, total.denominator
     return out_num, out_den
+
+
+def rational_arrays(
+    expr: ast.Expr, column: Callable[[str], np.ndarray], n: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """An arithmetic expression's exact values over n rows, as reduced int64 fractions
+    (denominators positive), the integer variables' values read by column: what evaluating it
+    with Fractions row by row gives, at the cost of a few array operations per node. None
+    where it cannot tell here: an operation other than + - * / min max floor ceil, a double,
+    a Boolean, a division by zero or an intermediate value near int64's limits (the caller
+    evaluates row by row then)."""
+    values: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for node in ex.postorder(expr):
+        kind = type(node)
+        if kind is ast.Literal:
+            value = node.value
+            if isinstance(value, (bool, float)):
+                return None
+            f = Fraction(value)
+            if abs(f.numerator) >= WORD_LIMIT or f.denominator >= WORD_LIMIT:
+                return None
+            result = (
+                np.full(n, f.numerator, dtype=np.int64),
+                np.full(n, f.denominator, dtype=np.int64),
+            )
+        elif kind is ast.Ident:
+            col = column(node.name)
+            if col.dtype == bool:
+                return None
+            result = (np.asarray(col, dtype=np.int64), np.ones(n, dtype=np.int64))
+        elif kind is ast.Paren:
+            result = values[id(node.inner)]
+        elif kind is ast.Unary and node.op == "-":
+            a, b = values[id(node.operand)]
+            result = (-a, b)
+        elif kind is ast.Binary and node.op in ("+", "-", "*", "/"):
+            found = _rational_step(node.op, values[id(node.left)], values[id(node.right)])
+            if found is None:
+                return None
+            result = found
+        elif kind is ast.Call and node.name in ("min", "max") and node.args:
+            result = values[id(node.args[0])]
+            for arg in node.args[1:]:
+                other = values[id(arg)]
+                if _too_large(result[0], other[1]) or _too_large(other[0], result[1]):
+                    return None
+                left, right = other[0] * result[1], result[0] * other[1]
+                take = left < right if node.name == "min" else left > right
+                result = (np.where(take, other[0], result[0]), np.where(take, other[1], result[1]))
+        elif kind is ast.Call and node.name in ("floor", "ceil") and len(node.args) == 1:
+            a, b = values[id(node.args[0])]
+            whole = a // b if node.name == "floor" else -(-a // b)
+            result = (whole, np.ones(n, dtype=np.int64))
+        else:
+            return None
+        values[id(node)] = result
+    return values[id(expr)]
+
+
+def _too_large(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether some product of a and b may leave the int64 range with room for a sum."""
+    return bool(np.any(np.abs(a.astype(np.float64)) * np.abs(b.astype(np.float64)) >= _SAFE))
+
+
+def _rational_step(
+    op: str, x: tuple[np.ndarray, np.ndarray], y: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    (a, b), (c, d) = x, y
+    if op == "/":
+        if np.any(c == 0):
+            return None
+        c, d = np.where(c < 0, -d, d), np.abs(c)
+        op = "*"
+    if op == "*":
+        if _too_large(a, c) or _too_large(b, d):
+            return None
+        num, den = a * c, b * d
+    else:
+        if _too_large(a, d) or _too_large(c, b) or _too_large(b, d):
+            return None
+        num = a * d + c * b if op == "+" else a * d - c * b
+        den = b * d
+    g = np.gcd(num, den)
+    g[g == 0] = 1
+    return num // g, den // g

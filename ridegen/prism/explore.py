@@ -47,6 +47,7 @@ from ridegen.prism.encoding import (
     fraction_arrays,
     merge_exact,
     multiply_exact,
+    rational_arrays,
     unique_rows,
 )
 
@@ -1163,8 +1164,9 @@ class _Explorer:
             distinct, inverse = unique_rows(np.stack([state.column(i) for i in deps], axis=1))
         else:
             distinct, inverse = np.zeros((1, 0), dtype=np.int64), np.zeros(n, dtype=np.int64)
-        if len(distinct) > _EXACT_MEMO_LIMIT:
-            return None
+        if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate one by one
+            arrays = self._rational_values(u, deps, distinct)
+            return None if arrays is None else (arrays[0][inverse], arrays[1][inverse])
         memo = self._exact_memos.get(id(u))
         if memo is None:
             memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
@@ -1173,11 +1175,31 @@ class _Explorer:
             return None
         return arrays[0][inverse], arrays[1][inverse]
 
+    def _rational_values(
+        self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The values _exact_values gives, by array arithmetic on fractions (None where that
+        cannot tell, or a value is negative)."""
+        assert u.probability is not None
+        where = {self.variables[i].name: j for j, i in enumerate(deps)}
+
+        def column(name: str) -> np.ndarray:
+            values = rows[:, where[name]]
+            return values.astype(bool) if self._bools[self.variable_index[name]] else values
+
+        arrays = rational_arrays(u.probability, column, len(rows))
+        if arrays is None or np.any(arrays[0] < 0):
+            return None
+        return arrays
+
     def _exact_values(
         self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """A probability's exact values (int64, non-negative) at valuations of the variables it
         reads; None if one is not exact, or does not fit."""
+        arrays = self._rational_values(u, deps, rows)
+        if arrays is not None:
+            return arrays
         fractions: list[Fraction] = []
         for row in rows:
             env = {self.variables[i].name: row[j] for j, i in enumerate(deps)}
