@@ -11,7 +11,8 @@ the ratios to Storm within one run, not the seconds across runs.
     python scripts/bench_builder.py --no-storm --json bench.json
 
 Workloads: grid worlds written with arithmetic guards and updates (300^2 and 1000^2 states;
-odds1000 with probabilities that depend on the state, exact ones), the QVBS models in
+odds1000 with probabilities that depend on the state, exact ones, oddsxy1000 on both
+coordinates: a million valuations), the QVBS models in
 ../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the others at their
 listed constants), and a deep counter whose product space is too large to expand whole, built
 until the state limit refuses it, alone and beside two wide variables (Storm is not run on
@@ -61,6 +62,18 @@ endmodule
 label "goal" = x=N & y=N;
 """
 
+# Odds that read both variables: a million valuations, each probability exact.
+ODDS_XY = """mdp
+const int N = {n};
+module robot
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  [east]  x<N -> (1+(x+y)/(2*N))/2:(x'=x+1) + (1-(x+y)/(2*N))/2:(y'=min(y+1,N));
+  [north] y<N -> (1+y/N)/2:(y'=y+1) + (1-y/N)/2:(x'=min(x+1,N));
+endmodule
+label "goal" = x=N & y=N;
+"""
+
 DEEP = """mdp
 module m
   x : [0..1000000000000] init 0;
@@ -94,6 +107,7 @@ def workloads() -> list[Workload]:
         Workload("grid300", "grid300.nm", text=GRID.format(n=299)),
         Workload("grid1000", "grid1000.nm", text=GRID.format(n=999)),
         Workload("odds1000", "odds1000.nm", text=ODDS.format(n=999)),
+        Workload("oddsxy1000", "oddsxy1000.nm", text=ODDS_XY.format(n=999)),
         Workload("pacman20", str(QVBS / "pacman/pacman.nm"), {"MAXSTEPS": "20"}),
         Workload("consensus8192", str(QVBS / "consensus/consensus.2.prism"), {"K": "8192"}),
         Workload("consensus16", str(QVBS / "consensus/consensus.2.prism"), {"K": "16"}),
