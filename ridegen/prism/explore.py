@@ -14,8 +14,9 @@ it at once.
 
 Semantics follow PRISM's for MDPs: every enabled unlabelled command is a choice of its own; for
 each action, every combination of one enabled command from each module that has the action in
-its alphabet is a choice (none if some such module has no enabled command), with the product of
-the probabilities and the union of the assignments. States are numbered as PRISM does, in
+its alphabet is a choice (none if some such module has no enabled command, and then, as in
+Storm, the later modules' commands are not evaluated in that state), with the product of the
+probabilities and the union of the assignments. States are numbered as PRISM does, in
 lexicographic order of their variable values (globals first, then each module's variables).
 Deadlocks get a self-loop and a warning, PRISM's default.
 """
