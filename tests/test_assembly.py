@@ -305,3 +305,11 @@ def test_a_grid_is_assembled_alike_expanded_whole_or_by_layers(
         assert len(batches) >= 48  # a layer per distance from the corner, at least
         assert_assembled_by_hand(layered.mdp, batches, names)
         assert_same_model(whole, layered)
+
+
+def test_a_model_of_deadlocks_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    text = "mdp\nmodule m\n  x : [0..1] init 0;\n  [] x=1 -> true;\nendmodule\n"
+    for batch in (None, 1):
+        model, batches, names = build_recorded(monkeypatch, text, batch)
+        assert model.mdp.deadlocks.tolist() == [0] and model.mdp.n_transitions == 1
+        assert_assembled_by_hand(model.mdp, batches, names)

@@ -1431,14 +1431,15 @@ class _Explorer:
         # Each state's choices come from one batch, in one run in each of its chunks: the
         # choices are placed in the chunks' order (PRISM's within a state), their branches
         # as they come (sorted and merged in _Chunk.of), each array written once.
+        # A chunk's keys are replaced by their states, then by the places of its choices.
         choices_of = np.zeros(n, dtype=np.int64)
-        runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per chunk: heads, sources
+        runs: list[tuple[np.ndarray, np.ndarray]] = []  # per chunk: where runs begin, lengths
         for c in chunks:
-            src = index.of(c.keys)
+            src = c.keys = index.of(c.keys)
             heads = np.flatnonzero(np.concatenate(([True], src[1:] != src[:-1])))
             lengths = np.diff(np.append(heads, len(src)))
             choices_of[src[heads]] += lengths
-            runs.append((heads, lengths, src))
+            runs.append((heads, lengths))
         dead = np.flatnonzero(choices_of == 0)
         choices_of[dead] = 1  # deadlocks: a self-loop, as PRISM does by default
         choice_start = np.zeros(n + 1, dtype=np.int64)
@@ -1448,14 +1449,15 @@ class _Explorer:
         act = np.zeros(n_choices, dtype=np.int32)
         counts = np.ones(n_choices, dtype=np.int64)
         free = choice_start[:-1].copy()  # each state's next choice
-        places: list[np.ndarray] = []
-        for c, (heads, lengths, src) in zip(chunks, runs, strict=True):
-            place = free[src] + (np.arange(len(src)) - np.repeat(heads, lengths))
+        runs.reverse()
+        for c in chunks:
+            heads, lengths = runs.pop()
+            src = c.keys
+            place = c.keys = free[src] + (np.arange(len(src)) - np.repeat(heads, lengths))
             free[src[heads]] += lengths
             act[place] = c.actions
             counts[place] = c.counts
-            places.append(place)
-        del free, runs
+        del free
         transition_start = np.zeros(n_choices + 1, dtype=np.int64)
         np.cumsum(counts, out=transition_start[1:])
         n_transitions = int(transition_start[-1])
@@ -1466,11 +1468,8 @@ class _Explorer:
             num = np.empty(n_transitions, dtype=np.int64)
             den = np.empty(n_transitions, dtype=np.int64)
         chunks.reverse()  # the caller's list, emptied as the chunks are placed to free them
-        places.reverse()
         while chunks:
-            self._place_branches(
-                chunks.pop(), places.pop(), transition_start, index, target, prob, num, den
-            )
+            self._place_branches(chunks.pop(), transition_start, index, target, prob, num, den)
         if len(dead):
             at = transition_start[choice_start[dead]]
             target[at] = dead
@@ -1527,7 +1526,6 @@ class _Explorer:
     @staticmethod
     def _place_branches(
         c: _Chunk,
-        place: np.ndarray,
         transition_start: np.ndarray,
         index: _StateIndex,
         target: np.ndarray,
@@ -1535,7 +1533,9 @@ class _Explorer:
         num: np.ndarray | None,
         den: np.ndarray | None,
     ) -> None:
-        """Write a chunk's branches where its choices are placed."""
+        """Write a chunk's branches where its choices are placed (its keys replaced by their
+        places)."""
+        place = c.keys
         if len(place) == 0:
             return
         first = transition_start[place]
