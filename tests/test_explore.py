@@ -280,6 +280,7 @@ def test_valuations_are_evaluated_once(monkeypatch: pytest.MonkeyPatch) -> None:
         return original(self, u, deps, rows)
 
     monkeypatch.setattr(explore._Explorer, "_exact_values", counted)
+    monkeypatch.setattr(explore, "rational_arrays", lambda expr, column, n: None)  # Fractions
     layer_by_layer(monkeypatch)
     load_model(SourceText(STATE_DEPENDENT["rising odds"], "odds.nm"))
     # the probabilities of [e] (3 updates) read x, those of [n] (2) y: 30 values each

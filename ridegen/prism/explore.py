@@ -1165,13 +1165,14 @@ class _Explorer:
             distinct, inverse = unique_rows(np.stack([state.column(i) for i in deps], axis=1))
         else:
             distinct, inverse = np.zeros((1, 0), dtype=np.int64), np.zeros(n, dtype=np.int64)
-        if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate one by one
-            arrays = self._rational_values(u, deps, distinct)
-            return None if arrays is None else (arrays[0][inverse], arrays[1][inverse])
-        memo = self._exact_memos.get(id(u))
-        if memo is None:
-            memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
-        arrays = memo.values(distinct, lambda rows: self._exact_values(u, deps, rows))
+        arrays = self._rational_values(u, deps, distinct)
+        if arrays is None:  # by Fractions, each valuation once
+            if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate so
+                return None
+            memo = self._exact_memos.get(id(u))
+            if memo is None:
+                memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
+            arrays = memo.values(distinct, lambda rows: self._exact_values(u, deps, rows))
         if arrays is None:
             return None
         return arrays[0][inverse], arrays[1][inverse]
@@ -1179,8 +1180,8 @@ class _Explorer:
     def _rational_values(
         self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The values _exact_values gives, by array arithmetic on fractions (None where that
-        cannot tell, or a value is negative)."""
+        """The values _exact_values gives, by array arithmetic on fractions, cheap enough
+        not to be remembered (None where that cannot tell, or a value is negative)."""
         assert u.probability is not None
         where = {self.variables[i].name: j for j, i in enumerate(deps)}
 
@@ -1198,9 +1199,6 @@ class _Explorer:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """A probability's exact values (int64, non-negative) at valuations of the variables it
         reads; None if one is not exact, or does not fit."""
-        arrays = self._rational_values(u, deps, rows)
-        if arrays is not None:
-            return arrays
         fractions: list[Fraction] = []
         for row in rows:
             env = {self.variables[i].name: row[j] for j, i in enumerate(deps)}
