@@ -241,14 +241,17 @@ def test_exact_state_dependent_probabilities_as_by_fractions(
         assert_same_model(model, load_model(source))
 
 
+@pytest.mark.parametrize("layers", [False, True], ids=["at once", "layer by layer"])
 @pytest.mark.parametrize("what", ["rising odds", "large denominators"])
 def test_more_valuations_than_are_remembered_stay_exact(
-    monkeypatch: pytest.MonkeyPatch, what: str
+    monkeypatch: pytest.MonkeyPatch, what: str, layers: bool
 ) -> None:
     """Past _EXACT_MEMO_LIMIT valuations in a batch, too many to evaluate one by one with
     Fractions, array arithmetic on fractions still gives the exact values; where it cannot
     ("large denominators": 2147483647 * 2147483629 passes int64 on the way), the model's
     probabilities are doubles, as they were."""
+    if layers:  # layers of few valuations: the memo, full after the first ones
+        layer_by_layer(monkeypatch)
     source = SourceText(STATE_DEPENDENT[what], f"{what}.nm")
     with monkeypatch.context() as patch:
         by_fractions(patch)

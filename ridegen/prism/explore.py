@@ -227,9 +227,10 @@ class _Rows:
 
 
 class _ExactMemo:
-    """The exact values of a state-dependent probability at the valuations met so far, by
-    the valuation packed into one key: a breadth-first search meets the same valuations layer
-    after layer, and each costs an evaluation with Fractions only once."""
+    """The exact values of a state-dependent probability at the valuations met so far (the
+    first _EXACT_MEMO_LIMIT of them), by the valuation packed into one key: a breadth-first
+    search meets the same valuations layer after layer, and each costs an evaluation (by
+    arrays of fractions, or by Fractions) only once."""
 
     def __init__(self, deps: list[int], layout: Layout) -> None:
         radix = [int(layout.radix[v]) for v in deps]
@@ -260,10 +261,11 @@ class _ExactMemo:
         new = evaluate(rows[~known])
         if new is None:
             return None
-        place = np.searchsorted(self.keys, keys[~known])
-        self.keys = np.insert(self.keys, place, keys[~known])
-        self.num = np.insert(self.num, place, new[0])
-        self.den = np.insert(self.den, place, new[1])
+        if len(self.keys) < _EXACT_MEMO_LIMIT:  # each insert copies the memo: bounded
+            place = np.searchsorted(self.keys, keys[~known])
+            self.keys = np.insert(self.keys, place, keys[~known])
+            self.num = np.insert(self.num, place, new[0])
+            self.den = np.insert(self.den, place, new[1])
         all_num = np.empty(len(keys), dtype=np.int64)
         all_den = np.empty(len(keys), dtype=np.int64)
         all_num[known], all_den[known] = num, den
@@ -1165,10 +1167,9 @@ class _Explorer:
             distinct, inverse = unique_rows(np.stack([state.column(i) for i in deps], axis=1))
         else:
             distinct, inverse = np.zeros((1, 0), dtype=np.int64), np.zeros(n, dtype=np.int64)
-        arrays = self._rational_values(u, deps, distinct)
-        if arrays is None:  # by Fractions, each valuation once
-            if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate so
-                return None
+        if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate one by one
+            arrays = self._rational_values(u, deps, distinct)
+        else:
             memo = self._exact_memos.get(id(u))
             if memo is None:
                 memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
@@ -1180,8 +1181,8 @@ class _Explorer:
     def _rational_values(
         self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The values _exact_values gives, by array arithmetic on fractions, cheap enough
-        not to be remembered (None where that cannot tell, or a value is negative)."""
+        """The values _exact_values gives, by array arithmetic on fractions (None where that
+        cannot tell, or a value is negative)."""
         assert u.probability is not None
         where = {self.variables[i].name: j for j, i in enumerate(deps)}
 
@@ -1199,6 +1200,9 @@ class _Explorer:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """A probability's exact values (int64, non-negative) at valuations of the variables it
         reads; None if one is not exact, or does not fit."""
+        arrays = self._rational_values(u, deps, rows)
+        if arrays is not None:
+            return arrays
         fractions: list[Fraction] = []
         for row in rows:
             env = {self.variables[i].name: row[j] for j, i in enumerate(deps)}
