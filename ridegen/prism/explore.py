@@ -14,8 +14,9 @@ it at once.
 
 Semantics follow PRISM's for MDPs: every enabled unlabelled command is a choice of its own; for
 each action, every combination of one enabled command from each module that has the action in
-its alphabet is a choice (none if some such module has no enabled command), with the product of
-the probabilities and the union of the assignments. States are numbered as PRISM does, in
+its alphabet is a choice (none if some such module has no enabled command, and then, as in
+Storm, the later modules' commands are not evaluated in that state), with the product of the
+probabilities and the union of the assignments. States are numbered as PRISM does, in
 lexicographic order of their variable values (globals first, then each module's variables).
 Deadlocks get a self-loop and a warning, PRISM's default.
 """
@@ -47,6 +48,7 @@ from ridegen.prism.encoding import (
     fraction_arrays,
     merge_exact,
     multiply_exact,
+    rational_arrays,
     unique_rows,
 )
 
@@ -225,9 +227,10 @@ class _Rows:
 
 
 class _ExactMemo:
-    """The exact values of a state-dependent probability at the valuations met so far, by
-    the valuation packed into one key: a breadth-first search meets the same valuations layer
-    after layer, and each costs an evaluation with Fractions only once."""
+    """The exact values of a state-dependent probability at the valuations met so far (the
+    first _EXACT_MEMO_LIMIT of them), by the valuation packed into one key: a breadth-first
+    search meets the same valuations layer after layer, and each costs an evaluation (by
+    arrays of fractions, or by Fractions) only once."""
 
     def __init__(self, deps: list[int], layout: Layout) -> None:
         radix = [int(layout.radix[v]) for v in deps]
@@ -258,10 +261,11 @@ class _ExactMemo:
         new = evaluate(rows[~known])
         if new is None:
             return None
-        place = np.searchsorted(self.keys, keys[~known])
-        self.keys = np.insert(self.keys, place, keys[~known])
-        self.num = np.insert(self.num, place, new[0])
-        self.den = np.insert(self.den, place, new[1])
+        if len(self.keys) < _EXACT_MEMO_LIMIT:  # each insert copies the memo: bounded
+            place = np.searchsorted(self.keys, keys[~known])
+            self.keys = np.insert(self.keys, place, keys[~known])
+            self.num = np.insert(self.num, place, new[0])
+            self.den = np.insert(self.den, place, new[1])
         all_num = np.empty(len(keys), dtype=np.int64)
         all_den = np.empty(len(keys), dtype=np.int64)
         all_num[known], all_den[known] = num, den
@@ -284,23 +288,47 @@ class _Chunk:
 
     @staticmethod
     def of(
-        keys: np.ndarray, words: np.ndarray, expanded: list[tuple[_ChoiceSet, int]], layout: Layout
+        keys: np.ndarray,
+        words: np.ndarray,
+        expanded: list[tuple[_ChoiceSet, int]],
+        layout: Layout,
     ) -> list[_Chunk]:
-        """The chunks of the choices expanded over the states of keys (their words beside)."""
+        """The chunks of the choices expanded over the states of keys (their words beside),
+        each choice's branches in the MDP's order: by target, repeated targets merged (their
+        probabilities added in the order of the updates). Done here, a batch at a time, the
+        assembly only places them; a chunk whose exact sums overflow has no exact values."""
         chunks = []
         for choices, action in expanded:
             counts = choices.bcount
             targets = layout.keys(words[np.repeat(choices.rows, counts)] + choices.delta)
-            actions = np.full(len(counts), action, dtype=np.int32)
+            prob, num, den = choices.prob, choices.num, choices.den
+            order = _branch_order(choices.bstart, counts, targets, layout.k)
+            if order is not None:
+                targets, prob = targets[order], prob[order]
+                if num is not None and den is not None:
+                    num, den = num[order], den[order]
+                first = np.ones(len(targets), dtype=bool)
+                first[1:] = targets[1:] != targets[:-1]  # structured keys too
+                inner = choices.bstart[1:-1]
+                first[inner[inner < len(first)]] = True
+                if not first.all():
+                    starts = np.flatnonzero(first)
+                    targets = targets[starts]
+                    prob = np.add.reduceat(prob, starts)
+                    if num is not None and den is not None:
+                        num, den = merge_exact(num, den, starts)
+                    firsts = np.zeros(len(first) + 1, dtype=np.int64)
+                    np.cumsum(first, out=firsts[1:])
+                    counts = firsts[choices.bstart[1:]] - firsts[choices.bstart[:-1]]
             chunks.append(
                 _Chunk(
                     keys[choices.rows],
-                    actions,
+                    np.full(len(counts), action, dtype=np.int32),
                     counts,
                     targets,
-                    choices.prob,
-                    choices.num,
-                    choices.den,
+                    prob,
+                    num,
+                    den,
                 )
             )
         return chunks
@@ -360,6 +388,69 @@ def _take(s: _ChoiceSet, order: np.ndarray, exact: bool) -> _ChoiceSet:
         delta=s.delta[gather],
         cmds=s.cmds[order] if s.cmds is not None else None,
     )
+
+
+def _branch_order(
+    bstart: np.ndarray, counts: np.ndarray, targets: np.ndarray, words: int
+) -> np.ndarray | None:
+    """The order of the branches that sorts each choice's by target, stably (a repeated
+    target's branches stay in the order of their updates); None if every choice's targets
+    already rise. The choices are sorted in groups of the same number of branches, each
+    group as the rows of one matrix."""
+    if len(targets) < 2:
+        return None
+    size = int(counts[0])
+    if size == len(targets) // len(counts) and np.all(counts == size):  # a matrix of branches
+        if size == 1:
+            return None
+        matrix = targets.reshape(-1, size)
+        if words == 1 and np.all(matrix[:, 1:] > matrix[:, :-1]):
+            return None
+        by_target = np.argsort(matrix, axis=1, kind="stable")
+        by_target += np.arange(0, len(targets), size, dtype=np.int64)[:, None]
+        return by_target.ravel()
+    if words == 1:
+        falls = targets[1:] <= targets[:-1]
+        inner = bstart[1:-1]
+        falls[inner[(inner > 0) & (inner < len(targets))] - 1] = False
+        if not falls.any():
+            return None
+        choice_of = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
+        unsorted = np.zeros(len(counts), dtype=bool)
+        unsorted[choice_of[1:][falls]] = True
+    else:  # keys of several words compare as records: no <, so every choice is sorted
+        unsorted = counts > 1
+    order = np.arange(len(targets), dtype=np.int64)
+    for size in unique(counts[unsorted]).tolist():
+        group = np.flatnonzero(unsorted & (counts == size))
+        at = bstart[group][:, None] + np.arange(size, dtype=np.int64)
+        by_target = np.argsort(targets[at], axis=1, kind="stable")
+        order[at] = np.take_along_axis(at, by_target, axis=1)
+    return order
+
+
+class _StateIndex:
+    """Where keys are among the states' sorted keys: by a table over the keys' range where
+    that is at most a few times the number of states (one gather, not a binary search per
+    key), by searching otherwise."""
+
+    def __init__(self, keys: np.ndarray) -> None:
+        self.keys = keys
+        self.table: np.ndarray | None = None
+        self.low = 0
+        if keys.dtype == np.int64 and len(keys):
+            self.low = int(keys[0])
+            span = int(keys[-1]) - self.low + 1
+            if span <= 4 * len(keys) + 4096:
+                dtype = np.int32 if len(keys) <= np.iinfo(np.int32).max else np.int64
+                self.table = np.zeros(span, dtype=dtype)
+                self.table[keys - self.low] = np.arange(len(keys), dtype=dtype)
+
+    def of(self, found: np.ndarray) -> np.ndarray:
+        """The states of keys that are among them."""
+        if self.table is None:
+            return np.searchsorted(self.keys, found)
+        return self.table[found - self.low]
 
 
 @dataclass
@@ -1076,21 +1167,42 @@ class _Explorer:
             distinct, inverse = unique_rows(np.stack([state.column(i) for i in deps], axis=1))
         else:
             distinct, inverse = np.zeros((1, 0), dtype=np.int64), np.zeros(n, dtype=np.int64)
-        if len(distinct) > _EXACT_MEMO_LIMIT:
-            return None
-        memo = self._exact_memos.get(id(u))
-        if memo is None:
-            memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
-        arrays = memo.values(distinct, lambda rows: self._exact_values(u, deps, rows))
+        if len(distinct) > _EXACT_MEMO_LIMIT:  # too many to remember or evaluate one by one
+            arrays = self._rational_values(u, deps, distinct)
+        else:
+            memo = self._exact_memos.get(id(u))
+            if memo is None:
+                memo = self._exact_memos[id(u)] = _ExactMemo(deps, self.layout)
+            arrays = memo.values(distinct, lambda rows: self._exact_values(u, deps, rows))
         if arrays is None:
             return None
         return arrays[0][inverse], arrays[1][inverse]
+
+    def _rational_values(
+        self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The values _exact_values gives, by array arithmetic on fractions (None where that
+        cannot tell, or a value is negative)."""
+        assert u.probability is not None
+        where = {self.variables[i].name: j for j, i in enumerate(deps)}
+
+        def column(name: str) -> np.ndarray:
+            values = rows[:, where[name]]
+            return values.astype(bool) if self._bools[self.variable_index[name]] else values
+
+        arrays = rational_arrays(u.probability, column, len(rows))
+        if arrays is None or np.any(arrays[0] < 0):
+            return None
+        return arrays
 
     def _exact_values(
         self, u: CompiledUpdate, deps: list[int], rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """A probability's exact values (int64, non-negative) at valuations of the variables it
         reads; None if one is not exact, or does not fit."""
+        arrays = self._rational_values(u, deps, rows)
+        if arrays is not None:
+            return arrays
         fractions: list[Fraction] = []
         for row in rows:
             env = {self.variables[i].name: row[j] for j, i in enumerate(deps)}
@@ -1241,7 +1353,10 @@ class _Explorer:
             for m in range(len(self.module_names)):
                 if action not in self.alphabets[m]:
                     continue
-                found = self._instances(m, action, values)
+                if combined is None:
+                    found = self._instances(m, action, values)
+                else:
+                    found = self._instances_where(m, action, values, combined.rows)
                 combined = found if combined is None else self._product(combined, found)
                 if len(combined.rows) == 0:
                     break
@@ -1254,6 +1369,22 @@ class _Explorer:
         # Action by action, each in row order; not merged and sorted by row here: the stable
         # sort by state in _assemble puts each state's choices in PRISM's order.
         return list(zip(sets, actions, strict=True))
+
+    def _instances_where(
+        self, m: int, action: str, values: np.ndarray, rows: np.ndarray
+    ) -> _ChoiceSet:
+        """A module's instances of a synchronised action in the rows (ascending, repeated)
+        where the modules before it have some: as Storm does, a state where one module has
+        none is not looked at further, so the later modules' commands are not evaluated
+        there (nor their errors raised)."""
+        first = np.ones(len(rows), dtype=bool)
+        np.not_equal(rows[1:], rows[:-1], out=first[1:])
+        active = rows[first]
+        if len(active) == len(values):
+            return self._instances(m, action, values)
+        found = self._instances(m, action, values.T[:, active].T)  # column-major, as values
+        found.rows = active[found.rows]
+        return found
 
     def _product(self, a: _ChoiceSet, b: _ChoiceSet) -> _ChoiceSet:
         """Every choice of a combined with every command instance of b in the same state."""
@@ -1297,28 +1428,56 @@ class _Explorer:
     ) -> tuple[MDP, Rewards]:
         n = len(keys)
         exact = self.exact and all(c.num is not None or len(c.prob) == 0 for c in chunks)
-        src = _joined([np.searchsorted(keys, c.keys) for c in chunks], np.int64)
-        act = _joined([c.actions for c in chunks], np.int32)
-        counts = _joined([c.counts for c in chunks], np.int64)
-        target = _joined([np.searchsorted(keys, c.targets) for c in chunks], np.int64)
-        prob = _joined([c.prob for c in chunks], np.float64)
+        index = _StateIndex(keys)
+        chunks[:] = [c for c in chunks if len(c.keys)]
+        # Each state's choices come from one batch, in one run in each of its chunks: the
+        # choices are placed in the chunks' order (PRISM's within a state), their branches
+        # as they come (sorted and merged in _Chunk.of), each array written once.
+        # A chunk's keys are replaced by their states, then by the places of its choices.
+        choices_of = np.zeros(n, dtype=np.int64)
+        runs: list[tuple[np.ndarray, np.ndarray]] = []  # per chunk: where runs begin, lengths
+        for c in chunks:
+            src = c.keys = index.of(c.keys)
+            heads = np.flatnonzero(np.concatenate(([True], src[1:] != src[:-1])))
+            lengths = np.diff(np.append(heads, len(src)))
+            choices_of[src[heads]] += lengths
+            runs.append((heads, lengths))
+        dead = np.flatnonzero(choices_of == 0)
+        choices_of[dead] = 1  # deadlocks: a self-loop, as PRISM does by default
+        choice_start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(choices_of, out=choice_start[1:])
+        del choices_of
+        n_choices = int(choice_start[-1])
+        act = np.zeros(n_choices, dtype=np.int32)
+        counts = np.ones(n_choices, dtype=np.int64)
+        free = choice_start[:-1].copy()  # each state's next choice
+        runs.reverse()
+        for c in chunks:
+            heads, lengths = runs.pop()
+            src = c.keys
+            place = c.keys = free[src] + (np.arange(len(src)) - np.repeat(heads, lengths))
+            free[src[heads]] += lengths
+            act[place] = c.actions
+            counts[place] = c.counts
+        del free
+        transition_start = np.zeros(n_choices + 1, dtype=np.int64)
+        np.cumsum(counts, out=transition_start[1:])
+        n_transitions = int(transition_start[-1])
+        target = np.empty(n_transitions, dtype=np.int64)
+        prob = np.empty(n_transitions, dtype=np.float64)
         num = den = None
         if exact:
-            num = _joined([c.num for c in chunks], np.int64)
-            den = _joined([c.den for c in chunks], np.int64)
-        chunks.clear()  # the caller's list: their arrays are copied above, free them now
-        # Deadlocks: states without any choice get a self-loop, as PRISM does by default.
-        has_choice = np.bincount(src, minlength=n) > 0
-        dead = np.flatnonzero(~has_choice)
+            num = np.empty(n_transitions, dtype=np.int64)
+            den = np.empty(n_transitions, dtype=np.int64)
+        chunks.reverse()  # the caller's list, emptied as the chunks are placed to free them
+        while chunks:
+            self._place_branches(chunks.pop(), transition_start, index, target, prob, num, den)
         if len(dead):
-            src = np.concatenate([src, dead])
-            act = np.concatenate([act, np.zeros(len(dead), dtype=np.int32)])
-            counts = np.concatenate([counts, np.ones(len(dead), dtype=np.int64)])
-            target = np.concatenate([target, dead])
-            prob = np.concatenate([prob, np.ones(len(dead))])
-            if exact:
-                num = np.concatenate([num, np.ones(len(dead), dtype=np.int64)])
-                den = np.concatenate([den, np.ones(len(dead), dtype=np.int64)])
+            at = transition_start[choice_start[dead]]
+            target[at] = dead
+            prob[at] = 1.0
+            if num is not None and den is not None:
+                num[at] = den[at] = 1
             first_dead = self.layout.decode(self.layout.words(keys[dead[:3]]))
             shown = ", ".join(self._state_text(row) for row in first_dead)
             more = ", ..." if len(dead) > 3 else ""
@@ -1326,64 +1485,16 @@ class _Explorer:
                 f"deadlocks in {len(dead)} state{'s' if len(dead) != 1 else ''} ({shown}{more}), "
                 "fixed with self-loops as PRISM does"
             )
-        # Choices in state order (stable: each state's choices keep PRISM's order), and the
-        # branches of each choice by target, in one stable sort of the branches: ties (repeated
-        # targets) keep their order, as sorting the choices first and then the targets would.
-        # Arrays are replaced one at a time, to hold one copy at most.
-        n_choices = len(counts)
-        order = np.argsort(src, kind="stable")
-        src = src[order]
-        act = act[order]
-        rank = np.empty(n_choices, dtype=np.int64)
-        rank[order] = np.arange(n_choices, dtype=np.int64)
-        del order
-        choice = np.repeat(rank, counts)
-        del rank, counts
-        if n_choices * max(n, 1) < WORD_LIMIT:
-            pair = choice
-            pair *= n
-            pair += target
-            del choice, target
-            branch_order = np.argsort(pair, kind="stable")
-            pair = pair[branch_order]
-            first = np.ones(len(pair), dtype=bool)
-            np.not_equal(pair[1:], pair[:-1], out=first[1:])
-        else:
-            branch_order = np.lexsort((target, choice))
-            choice, target = choice[branch_order], target[branch_order]
-            first = np.ones(len(target), dtype=bool)
-            first[1:] = (choice[1:] != choice[:-1]) | (target[1:] != target[:-1])
-        prob = prob[branch_order]
-        if exact:
-            num = num[branch_order]
-            den = den[branch_order]
-        del branch_order
-        # Repeated targets merged.
-        starts = None if np.all(first) else np.flatnonzero(first)
-        del first
-        if starts is not None:
-            prob = np.add.reduceat(prob, starts)
-            if exact:
-                num, den = merge_exact(num, den, starts)
-                if num is None:
-                    exact = False
-        if n_choices * max(n, 1) < WORD_LIMIT:
-            if starts is not None:
-                pair = pair[starts]
-            choice = pair // max(n, 1)
-            target = pair - choice * n
-            del pair
-        elif starts is not None:
-            choice, target = choice[starts], target[starts]
-        del starts
-        counts = np.bincount(choice, minlength=n_choices)
+        del index
         # Exact models: each float is its exact value rounded once (summing rounded products
         # can pass 1 where the exact sum is 1). Others: each choice scaled back to sum to one.
-        prob = num / den if exact else _sum_to_one(prob, choice, len(counts))
-        choice_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(src, minlength=n), out=choice_start[1:])
-        transition_start = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(counts, out=transition_start[1:])
+        if num is not None and den is not None:
+            np.divide(num, den, out=prob)
+        else:
+            choice = np.repeat(np.arange(n_choices, dtype=np.int64), counts)
+            prob = _sum_to_one(prob, choice, n_choices)
+            del choice
+        del counts
         used = unique(act)
         remap = np.zeros(len(self.action_names), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
@@ -1413,6 +1524,34 @@ class _Explorer:
             mdp.state_names = state_names_from_comments(self.source.text, mdp.variables[0], values)
         mdp.validate()
         return mdp, self._rewards(mdp, values)
+
+    @staticmethod
+    def _place_branches(
+        c: _Chunk,
+        transition_start: np.ndarray,
+        index: _StateIndex,
+        target: np.ndarray,
+        prob: np.ndarray,
+        num: np.ndarray | None,
+        den: np.ndarray | None,
+    ) -> None:
+        """Write a chunk's branches where its choices are placed (its keys replaced by their
+        places)."""
+        place = c.keys
+        if len(place) == 0:
+            return
+        first = transition_start[place]
+        at: slice | np.ndarray
+        if np.all(place[1:] - place[:-1] == 1):  # consecutive choices: one run of branches
+            at = slice(int(first[0]), int(first[0]) + len(c.targets))
+        else:
+            at = np.repeat(first - (np.cumsum(c.counts) - c.counts), c.counts)
+            at += np.arange(len(c.targets))
+        target[at] = index.of(c.targets)
+        prob[at] = c.prob
+        if num is not None and den is not None:
+            num[at] = c.num
+            den[at] = c.den
 
     def _label_array(
         self, expr: Expr, columns: Callable[[str], np.ndarray], values: np.ndarray
@@ -1528,10 +1667,6 @@ def state_names_from_comments(text: str, var: Variable, values: np.ndarray) -> l
     for x in set(column).difference(names):
         names[x] = f"({var.name}={var.show(int(x))})"
     return list(map(names.__getitem__, column))
-
-
-def _joined(arrays: list[np.ndarray], dtype: type) -> np.ndarray:
-    return np.concatenate(arrays) if arrays else np.zeros(0, dtype=dtype)
 
 
 def _sum_to_one(prob: np.ndarray, choice: np.ndarray, n_choices: int) -> np.ndarray:
