@@ -57,6 +57,20 @@ def wait_or_go() -> tuple[MDP, np.ndarray, np.ndarray]:
     return mdp, np.array([True, False, False]), np.array([False, True, False])
 
 
+class CountingMatrix:
+    """A transition matrix that counts the sparse products taken with it (more than 1,000
+    fail the test rather than run on)."""
+
+    def __init__(self, matrix) -> None:
+        self.matrix = matrix
+        self.products = 0
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        self.products += 1
+        assert self.products <= 1000, "more than 1,000 sparse products"
+        return self.matrix @ x
+
+
 def fig3_sets(mdp: MDP) -> tuple[np.ndarray, np.ndarray]:
     """phi = !R3, psi = R2: the paper's Pmax=? [ !R3 U R2 ]."""
     return ~mdp.labels["R3"], mdp.labels["R2"].copy()

@@ -305,6 +305,27 @@ def test_real_process_exit_codes(tmp_path: Path) -> None:
     assert bad.stderr.startswith(f"{LOGS / 'syntax_error.nm'}:4:30: error:")
 
 
+def test_huge_step_bounds_answer_at_once(tmp_path: Path) -> None:
+    """Step bounds of 10^9 in a real process: backward induction stops where the values stop
+    changing (Fig. 3 after two steps, STAY_OR_GO after one) instead of running for hours."""
+    model = tmp_path / "stay_or_go.nm"
+    model.write_text(STAY_OR_GO)
+    command = [sys.executable, "-m", "ridegen", "check", "--policy", "none"]
+    fig3 = subprocess.run(
+        [*command, str(MODELS / "fig3.nm"), "--prop", 'Pmax=? [ !"is_R3" U<=1000000000 "is_R2" ]'],
+        capture_output=True, text=True, cwd=PROJECT, check=False, timeout=120,
+    )  # fmt: skip
+    assert fig3.returncode == 0, fig3.stderr
+    assert "Result: 0.56 (floating point)" in fig3.stdout
+    rewards = subprocess.run(
+        [*command, str(model), "--prop", 'R{"r"}min=? [ C<=1000000000 ]',
+         "--prop", 'R{"r"}max=? [ I=1000000000 ]'],
+        capture_output=True, text=True, cwd=PROJECT, check=False, timeout=120,
+    )  # fmt: skip
+    assert rewards.returncode == 0, rewards.stderr
+    assert re.findall(r"Result: (\S+)", rewards.stdout) == ["1.0", "1.0"]  # go; stay
+
+
 def test_cli_constants_match_the_stages() -> None:
     """cli.py keeps copies so that `ridegen --help` need not import numpy and scipy."""
     import ridegen.cli

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import stormpy
 from check_models import (
+    CountingMatrix,
     big_random_mdp,
     chain_mdp,
     fig3,
@@ -98,6 +99,32 @@ def test_fig3_bounded(reference) -> None:
     assert result.first_choice[2] == -1 and result.first_choice[3] == -1
     zero = bounded_until(mdp, phi, psi, 0, maximize=True)
     assert zero.values.tolist() == [0.0, 0.0, 1.0, 0.0]
+
+
+def test_a_huge_step_bound_stops_at_the_fixed_point() -> None:
+    """U<=10^12 on wait-or-go: after 54 steps 1 - 2^-k is 1.0 in doubles and no step changes
+    the values again, so the answer and first choice are those of 100 steps, at once."""
+    mdp, phi, psi = wait_or_go()
+    for maximize in (True, False):
+        few = bounded_until(mdp, phi, psi, 100, maximize)
+        mdp.matrix = CountingMatrix(mdp.matrix)
+        many = bounded_until(mdp, phi, psi, 10**12, maximize)
+        products = mdp.matrix.products
+        mdp.matrix = mdp.matrix.matrix
+        assert products < 100
+        assert many.values.tolist() == few.values.tolist()
+        assert many.first_choice.tolist() == few.first_choice.tolist()
+        assert many.steps == 10**12
+    assert few.values.tolist() == [0.0, 1.0, 0.0]  # Pmin: wait forever
+    assert bounded_until(mdp, phi, psi, 10**12, True).values.tolist() == [1.0, 1.0, 0.0]
+
+
+def test_a_step_bound_short_of_the_fixed_point_takes_every_step() -> None:
+    mdp, phi, psi = wait_or_go()
+    mdp.matrix = CountingMatrix(mdp.matrix)
+    result = bounded_until(mdp, phi, psi, 20, True)
+    assert mdp.matrix.products == 20
+    assert result.values[0] == 1 - 2.0**-20
 
 
 # ----------------------------------------------------------------------------------------------

@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from check_models import CountingMatrix, wait_or_go
 from conftest import ZERO_LOOP, run
 from generators import random_prism_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
 from ridegen.check.checker import Options, check_property
-from ridegen.check.rewards import policy_reward_values
+from ridegen.check.rewards import cumulative_reward, instantaneous_reward, policy_reward_values
 from ridegen.errors import SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text
@@ -126,6 +127,41 @@ def test_zero_reward_loops_do_not_trap_rmin() -> None:
     prop = parse_property_text('R{"cost"}max=? [ F "done" ]', model)[0]
     result = check_property(prop, Options())
     assert np.isinf(result.values[0]) and result.values[2] == 0.0
+
+
+def test_huge_step_bounds_stop_at_the_fixed_point() -> None:
+    """C<=10^12 and I=10^12 on wait-or-go (reward 1 per step at s0, state reward 1 at s1): the
+    values stop changing in doubles (Rmin C: 1 + 1/2 + ... = 2, Rmax I: 1 - 2^-k = 1), so the
+    answer and first choice are those of 200 steps, at once."""
+    mdp, _, _ = wait_or_go()
+    at_start = np.array([1.0, 0.0, 0.0])
+    at_goal = np.array([0.0, 1.0, 0.0])
+    no_action_rewards = np.zeros(mdp.n_choices)
+    cases = [
+        (lambda steps: cumulative_reward(mdp, at_start, no_action_rewards, steps, False), 2.0),
+        (lambda steps: instantaneous_reward(mdp, at_goal, steps, True), 1.0),
+    ]
+    for solve, value in cases:
+        few = solve(200)
+        mdp.matrix = CountingMatrix(mdp.matrix)
+        many = solve(10**12)
+        products = mdp.matrix.products
+        mdp.matrix = mdp.matrix.matrix
+        assert products < 200
+        assert many.values.tolist() == few.values.tolist()
+        assert many.values[0] == value
+        assert many.first_choice.tolist() == few.first_choice.tolist()
+        assert many.steps == 10**12
+    rmin = cumulative_reward(mdp, at_start, no_action_rewards, 10**12, False)
+    assert mdp.action_of(int(rmin.first_choice[0])) == "go"  # wait costs 1 + 2
+
+
+def test_a_growing_cumulative_reward_takes_every_step() -> None:
+    mdp, _, _ = wait_or_go()
+    mdp.matrix = CountingMatrix(mdp.matrix)
+    result = cumulative_reward(mdp, np.array([1.0, 0.0, 0.0]), np.zeros(4), 300, True)
+    assert mdp.matrix.products == 300
+    assert result.values[0] == 300.0  # Rmax: wait, one reward per step
 
 
 def test_reward_output_and_bounds() -> None:

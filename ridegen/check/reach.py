@@ -226,7 +226,10 @@ class BoundedResult:
 def bounded_until(
     mdp: MDP, phi: np.ndarray, psi: np.ndarray, steps: int, maximize: bool
 ) -> BoundedResult:
-    """Backward induction over the step bound: ``steps`` sparse products, no precomputation."""
+    """Backward induction over the step bound: at most ``steps`` sparse products, no
+    precomputation. A step that leaves the values unchanged has reached a fixed point, which
+    every further step repeats: a bound of 10^9 steps stops there instead of running for hours.
+    """
     phi, psi = check_sets(mdp, phi, psi)
     if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
         raise RidegenError(f"the step bound must be a non-negative integer, got {steps!r}")
@@ -238,10 +241,13 @@ def bounded_until(
     for step in range(int(steps)):
         q = mdp.matrix @ x
         best = reduce.reduceat(q, starts)
-        if step == steps - 1:
+        following = np.where(psi, 1.0, np.where(open_states, best, 0.0))
+        if step == steps - 1 or np.array_equal(following, x):
             attaining = q == best[mdp.choice_state]
             index = np.where(attaining, np.arange(mdp.n_choices), mdp.n_choices)
             first_attaining = np.minimum.reduceat(index, starts)
             first[open_states] = first_attaining[open_states]
-        x = np.where(psi, 1.0, np.where(open_states, best, 0.0))
+            x = following
+            break
+        x = following
     return BoundedResult(x, first, int(steps))

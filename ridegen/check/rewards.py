@@ -333,14 +333,18 @@ def instantaneous_reward(
 def _induction(
     mdp: MDP, x: np.ndarray, rewards: np.ndarray, steps: int, maximize: bool
 ) -> BoundedRewardResult:
+    """At most ``steps`` steps: one that leaves the values unchanged has reached a fixed point,
+    which every further step repeats (a bound of 10^9 steps stops there)."""
     reduce = np.maximum if maximize else np.minimum
     starts = mdp.choice_start[:-1]
     first = np.full(mdp.n_states, -1, dtype=np.int64)
     for step in range(steps):
         q = rewards + mdp.matrix @ x
         best = reduce.reduceat(q, starts)
-        if step == steps - 1:
+        if step == steps - 1 or np.array_equal(best, x):
             index = np.where(q == best[mdp.choice_state], np.arange(mdp.n_choices), mdp.n_choices)
             first = np.minimum.reduceat(index, starts).astype(np.int64)
+            x = best
+            break
         x = best
     return BoundedRewardResult(x, first, steps)
