@@ -129,6 +129,51 @@ def test_zero_reward_loops_do_not_trap_rmin() -> None:
     assert np.isinf(result.values[0]) and result.values[2] == 0.0
 
 
+# The loop s=1 -> 6 -> 3 -> 1 is left with probability 1e-7 per round. "slow" keeps s=6 for
+# 1.4e9 steps a round (10^16 expected steps, beyond what doubles can solve); "fast" for about 1.
+STIFF_LOOP = """mdp
+module m
+  s : [0..7] init 0;
+  [a] s=0 -> 1e-7:(s'=3) + 1-1e-7:(s'=0);
+  [a] s=1 -> 6e-7/11:(s'=5) + 5e-7/11:(s'=2) + 1-1e-7:(s'=6);
+  [a] s=2 -> 0.201:(s'=1) + 0.799:(s'=4);
+  [a] s=3 -> 2/7:(s'=1) + 5/7:(s'=3);
+  [a] s=4 -> 2/7:(s'=4) + 5/7:(s'=7);
+  [a] s=5 -> 2/7:(s'=6) + 5/7:(s'=5);
+  [slow] s=6 -> 7e-10:(s'=3) + 1-7e-10:(s'=6);
+  [fast] s=6 -> 0.93562358:(s'=3) + 1-0.93562358:(s'=6);
+  [a] s=7 -> true;
+endmodule
+label "done" = s=7;
+rewards "r"
+  s=6 : 1/3;
+endrewards
+"""
+
+
+def test_rmin_starts_from_a_policy_doubles_can_solve(tmp_path: Path) -> None:
+    """Rmin's policy iteration started from the breadth-first attractor, which took "slow" at
+    s=6 (the first choice closer to the target): its chain's solve gave -1.2e16, and the
+    iteration never recovered ("error <= inf"). From the most probable paths ("fast") it
+    finds the optimum within its stated bound, against Storm's exact value."""
+    path = tmp_path / "stiff.nm"
+    path.write_text(STIFF_LOOP)
+    model = load_model(read_source(path))
+    text = 'R{"r"}min=? [ F "done" ]'
+    result = check_property(parse_property_text(text, model)[0], Options(exact=False))
+    assert result.reward is not None and result.values is not None
+    bound = result.reward.precision.bound
+    assert result.reward.precision.kind == "verified" and bound < 1.0
+    theirs = storm_values_by_valuation(path, text, exact=True)
+    like = next(iter(theirs))
+    names = [v.name for v in model.mdp.variables]
+    for state in range(model.mdp.n_states):
+        expected = theirs[valuation_key(names, model.mdp.state_values[state].tolist(), like)]
+        assert abs(Fraction(float(result.values[state])) - expected) <= bound, state
+    assert result.values[0] == pytest.approx(9809649.0, rel=1e-6)
+    assert model.mdp.action_of(int(result.reward.policy[6])) == "fast"
+
+
 def test_huge_step_bounds_stop_at_the_fixed_point() -> None:
     """C<=10^12 and I=10^12 on wait-or-go (reward 1 per step at s0, state reward 1 at s1): the
     values stop changing in doubles (Rmin C: 1 + 1/2 + ... = 2, Rmax I: 1 - 2^-k = 1), so the

@@ -10,10 +10,12 @@ iteration with sparse linear solves:
 - Rmax: every policy reaches b with probability 1 from the remaining states, so every policy
   is proper and classic policy iteration converges;
 - Rmin: choices that may lead to infinite reward are excluded, the iteration starts from a
-  policy that reaches b (the attractor), and a state only switches to a strictly better
-  choice. With non-negative rewards that keeps every policy proper: a closed class of the new
-  chain away from b would have to contain a switched state, and summing its Bellman
-  inequalities over the class's stationary distribution gives 0 > (expected reward) >= 0.
+  policy that reaches b (along the most probable paths to b: a breadth-first attractor may
+  take a choice that leaves with probability 7e-10, whose chain needs more expected steps
+  than doubles can solve), and a state only switches to a strictly better choice. With
+  non-negative rewards that keeps every policy proper: a closed class of the new chain away
+  from b would have to contain a switched state, and summing its Bellman inequalities over
+  the class's stationary distribution gives 0 > (expected reward) >= 0.
   So zero-reward loops, which make PRISM warn "hasn't checked for zero-reward loops", cannot
   trap the result.
 
@@ -45,11 +47,11 @@ from ridegen.check.policy import (
     DataError,
     Factoring,
     MaybeSystem,
-    attractor,
     chain_backward,
     induced_chain,
     maybe_system,
     missing_policy,
+    most_probable_policy,
 )
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -164,7 +166,7 @@ def reachability_reward(
     system = maybe_system(mdp, target, maybe)
     starts = mdp.transition_start[:-1]
     risky = np.logical_or.reduceat(infinite[mdp.transition_target], starts)[system.choices]
-    rows = attractor(system, ~risky)
+    rows = most_probable_policy(system, ~risky)
     if np.any(rows < 0):
         raise AssertionError("a state of Prob1 cannot reach the target")
     costs = np.where(risky, np.inf, rewards[system.choices])
