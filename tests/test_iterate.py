@@ -181,6 +181,34 @@ def test_policy_iteration_does_not_cycle_on_ties() -> None:
     np.testing.assert_allclose(solution.values, 0.5 ** (10 - system.states), atol=1e-15)
 
 
+def test_policy_iteration_sees_a_small_gain_of_a_small_value() -> None:
+    """Pmin from s0: "go" gives 1e-3, "wait" 1e-7 (it keeps s0 for 10^9 steps, leaving to the
+    target with 1e-16 and to failure with 1e-9 - 1e-16). Started at "go", waiting beats it by
+    only 1e-12 a step: an absolute tolerance of 1e-12 stopped there and claimed 0.001 with
+    error <= 1.4e-18. Relative to the state's value the gain shows, and the bound holds."""
+    wait = {1: F(1, 10**16), 2: F(1, 10**9) - F(1, 10**16), 0: 1 - F(1, 10**9)}
+    choices = [
+        (0, "go", {3: F(1)}),
+        (0, "wait", wait),
+        (1, "stay", {1: F(1)}),
+        (2, "stay", {2: F(1)}),
+        (3, "try", {1: F(1, 1000), 2: F(999, 1000)}),
+    ]
+    mdp = MDP.from_choices(4, choices, initial_state=0)
+    phi = np.ones(4, dtype=bool)
+    psi = np.array([False, True, False, False])
+    system, yes = system_of(mdp, phi, psi, False)
+    start = system.first_row(np.ones(system.n_rows, dtype=bool))  # the first choices
+    assert mdp.action_of(int(system.choices[start[0]])) == "go"
+    solution = policy_iteration(system, False, start)
+    values = full_values(mdp, yes, system, solution)
+    assert mdp.action_of(int(system.choices[solution.rows[0]])) == "wait"
+    assert solution.precision.kind == "verified"
+    exact = [F(1, 10**7), F(1), F(0), F(1, 1000)]
+    for state, value in enumerate(exact):
+        assert abs(F(values[state]) - value) <= F(solution.precision.bound), state
+
+
 # ----------------------------------------------------------------------------------------------
 # the chain that defeats naive value iteration
 

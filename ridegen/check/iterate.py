@@ -463,10 +463,12 @@ def policy_iteration(
     """Policy iteration from ``rows`` (a proper policy; by default :func:`initial_policy`).
 
     Each round solves the current policy's chain (values v) and stops when no choice beats the
-    current one by more than ``tolerance``. Otherwise it looks :data:`LOOKAHEAD` Bellman steps
-    ahead (modified policy iteration, Puterman Sec. 6.5): y = T^m v, which only grows (Pmax)
-    or shrinks (Pmin) from v, and takes a policy that attains T y at y, up to ties (see
-    :func:`_improved`) -- for Pmax one that reaches Qyes, so the policy stays proper. Its
+    current one by more than ``tolerance`` times the state's value: a small value may hide a
+    large gain (Pmin 1e-7 by waiting where the current choice gives 1e-3: a choice that keeps
+    its state for 10^9 steps beats it by 1e-12 a step). Otherwise it looks :data:`LOOKAHEAD`
+    Bellman steps ahead (modified policy iteration, Puterman Sec. 6.5): y = T^m v, which only
+    grows (Pmax) or shrinks (Pmin) from v, and takes a policy that attains T y at y, up to ties
+    (see :func:`_improved`) -- for Pmax one that reaches Qyes, so the policy stays proper. Its
     value is at least y (Pmax; at most y for Pmin) up to the ties, so every state that could
     improve does, by more than the tolerance: the rounds end. On long roads the look-ahead
     carries an improvement m states further per round, which saves most of the (expensive)
@@ -501,7 +503,7 @@ def policy_iteration(
         x = np.clip(x, 0.0, 1.0)
         q = system.q(x)
         best = system.best(q, maximize)
-        improve = sign * (best - q[rows]) > tolerance
+        improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
         if not improve.any() or iterations >= max_iterations:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
@@ -509,7 +511,7 @@ def policy_iteration(
             solve_residual = solver.residual(x, rhs)
             q = system.q(x)
             best = system.best(q, maximize)
-            improve = sign * (best - q[rows]) > tolerance
+            improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
             if not improve.any() or iterations >= max_iterations:
                 break
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):
