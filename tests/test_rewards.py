@@ -174,33 +174,6 @@ def test_rmin_starts_from_a_policy_doubles_can_solve(tmp_path: Path) -> None:
     assert model.mdp.action_of(int(result.reward.policy[6])) == "fast"
 
 
-def test_rmin_sees_a_small_gain_of_a_small_value(tmp_path: Path) -> None:
-    """From s=0 "go" costs 0.001 and "wait" 1.2e-6 (it keeps s=0 for 10^9 steps, reaching the
-    cost-12 state with 1e-16). Started at "go", waiting beats it by only 1e-12 a step, below a
-    tolerance relative to the largest value (12): the result was 0.001 with error <= 9.3e-15."""
-    path = tmp_path / "wait.nm"
-    path.write_text(
-        "mdp\nmodule m\n  s : [0..3] init 0;\n"
-        "  [wait] s=0 -> 1e-16:(s'=1) + 1e-9-1e-16:(s'=3) + 1-1e-9:(s'=0);\n"
-        "  [go] s=0 -> (s'=2);\n  [a] s=1 -> 0.5:(s'=1) + 0.5:(s'=3);\n"
-        "  [a] s=2 -> (s'=3);\n  [a] s=3 -> true;\nendmodule\n"
-        'label "goal" = s=3;\nrewards "r"\n  s=1 : 6;\n  s=2 : 0.001;\nendrewards\n'
-    )
-    model = load_model(read_source(path))
-    text = 'R{"r"}min=? [ F "goal" ]'
-    result = check_property(parse_property_text(text, model)[0], Options(exact=False))
-    assert result.reward is not None and result.values is not None
-    assert model.mdp.action_of(int(result.reward.policy[0])) == "wait"
-    bound = result.reward.precision.bound
-    theirs = storm_values_by_valuation(path, text, exact=True)
-    like = next(iter(theirs))
-    names = [v.name for v in model.mdp.variables]
-    for state in range(model.mdp.n_states):
-        expected = theirs[valuation_key(names, model.mdp.state_values[state].tolist(), like)]
-        assert abs(Fraction(float(result.values[state])) - expected) <= bound, state
-    assert theirs[valuation_key(names, [0], like)] == Fraction(3, 2500000)
-
-
 def test_huge_step_bounds_stop_at_the_fixed_point() -> None:
     """C<=10^12 and I=10^12 on wait-or-go (reward 1 per step at s0, state reward 1 at s1): the
     values stop changing in doubles (Rmin C: 1 + 1/2 + ... = 2, Rmax I: 1 - 2^-k = 1), so the

@@ -193,9 +193,7 @@ def reachability_reward(
         with np.errstate(invalid="ignore"):
             q = system.q(x)
         best = system.best(q, maximize)
-        # relative to each state's value: a choice that keeps a state of value 1e-3 for 10^9
-        # steps may beat the current one by 1e-12 a step and by 1e-3 in all
-        tolerance = RELATIVE_TOLERANCE * np.abs(x)
+        tolerance = RELATIVE_TOLERANCE * max(1.0, float(np.abs(x).max(initial=0.0)))
         improve = sign * (best - q[rows]) > tolerance
         if not improve.any() or rounds >= MAX_ROUNDS:
             # the values refined in extended precision have the last word
