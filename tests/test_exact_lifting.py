@@ -70,7 +70,8 @@ def stiff_chain(n: int, leave: Fraction) -> MDP:
 
 
 def reach_rows(mdp: MDP, goal: int):
-    """The integer rows of P=? [ F goal ] on a one-choice model, and its only policy."""
+    """The integer rows of P=? [ F goal ], the only policy of a one-choice model (rows 0..n-1),
+    and the maybe system."""
     phi = np.ones(mdp.n_states, dtype=bool)
     psi = np.zeros(mdp.n_states, dtype=bool)
     psi[goal] = True
@@ -263,12 +264,8 @@ def test_an_improper_policy_is_refused_before_lifting() -> None:
         ],
         initial_state=0,
     )
-    phi = np.ones(4, dtype=bool)
-    psi = np.array([False, False, True, False])
-    yes, no = prob1e(mdp, phi, psi), prob0a(mdp, phi, psi)
-    system = maybe_system(mdp, yes, ~yes & ~no)
+    rows, _, system = reach_rows(mdp, 2)
     assert system.states.tolist() == [0, 1]
-    rows = integer_rows(mdp, yes, system)
     with pytest.raises(ValueError, match="does not leave"):
         IntegerChain(rows, np.array([0, 2]), 2).require_proper()  # on the graph, before an LU
     IntegerChain(rows, np.array([1, 2]), 2).require_proper()
@@ -294,11 +291,7 @@ def test_an_improvement_round_takes_the_best_choice(maximize: bool) -> None:
         ],
         initial_state=0,
     )
-    phi = np.ones(4, dtype=bool)
-    psi = np.array([False, False, True, False])
-    yes, no = prob1e(mdp, phi, psi), prob0a(mdp, phi, psi)
-    system = maybe_system(mdp, yes, ~yes & ~no)
-    rows = integer_rows(mdp, yes, system)
+    rows, _, system = reach_rows(mdp, 2)
     worst = 1 if maximize else 2
     solution = exact_solver.improve_exact(rows, system, np.array([worst, 3]), maximize)
     best = 2 if maximize else 1  # x0 = p / (1 - 1/4)
