@@ -571,3 +571,52 @@ def test_why_an_exact_model_got_floating_results_is_noted(
     code, out, err = run("check", str(floats), "--prop", prop)
     assert code == 0, err
     assert "floating-point probabilities" in out and "floating point only" not in out
+
+
+def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> None:
+    """1 - 1e-17 is 1 as a double: the state that leaves with probability 1e-17 becomes
+    absorbing, the chain singular. The property gets a message saying so (exit 2), not an
+    internal error; the other properties are still checked."""
+    model = tmp_path / "stiff.nm"
+    model.write_text(
+        "mdp\nmodule m\n  s : [0..1] init 0;\n"
+        "  [a] s=0 -> 1e-17:(s'=1) + 1-1e-17:(s'=0);\n  [] s>0 -> true;\nendmodule\n"
+        'rewards "r"\n  s=0 : 1/3;\nendrewards\nlabel "goal" = s=1;\n'
+    )
+    for method in ("auto", "pi", "lp"):
+        code, out, err = run(
+            "check", str(model), "--prop", 'Rmin=? [ F "goal" ]', "--prop",
+            'Pmax=? [ F "goal" ]', "--method", method, "--policy", "none",
+        )  # fmt: skip
+        assert code == 2, (method, out, err)
+        assert (
+            "Error: the values cannot be computed in floating point: under the chosen policy "
+            "some states leave with a probability that doubles round away (1 - 1e-17 is 1 as "
+            "a double), which makes the chain singular"
+        ) in out, out
+        assert "internal error" not in err and "Result: 1.0 (exact: 1)" in out
+
+
+def test_a_probability_whose_chain_doubles_make_singular_is_solved_exactly(
+    tmp_path: Path,
+) -> None:
+    """Leaving with 1e-17 to the goal and 1e-17 to a dead end: Pmax is 1/2, but the chain of
+    LP's or policy iteration's policy is singular in doubles. Where the model is exact, exact
+    policy iteration solves it from a proper starting policy; with --no-exact the property is a
+    clear error."""
+    model = tmp_path / "stiff.nm"
+    model.write_text(
+        "mdp\nmodule m\n  s : [0..2] init 0;\n"
+        "  [a] s=0 -> 1e-17:(s'=1) + 1e-17:(s'=2) + 1-2e-17:(s'=0);\n  [] s>0 -> true;\n"
+        'endmodule\nlabel "goal" = s=1;\n'
+    )
+    prop = 'Pmax=? [ F "goal" ]'
+    for method in ("auto", "lp", "pi"):
+        code, out, err = run("check", str(model), "--prop", prop, "--method", method)
+        assert code == 0, (method, out, err)
+        assert "Result: 0.5 (exact: 1/2)" in out and "Method: exact; exact:" in out
+        assert f"the chain of {'lp' if method == 'auto' else method}'s policy is singular" in out
+    code, out, err = run("check", str(model), "--prop", prop.replace("max", "min"))
+    assert code == 0 and "Result: 0.5 (exact: 1/2)" in out, (out, err)
+    code, out, _ = run("check", str(model), "--prop", prop, "--no-exact")
+    assert code == 2 and "which makes the chain singular" in out and "Result:" not in out

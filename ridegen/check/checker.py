@@ -152,6 +152,13 @@ def _note_exact_skipped(stats: dict, outcome: PropertyResult) -> None:
     reason = stats.get("exact_skipped")
     if reason is not None:
         outcome.notes.append(f"floating point only: {reason}")
+    singular = stats.get("singular_in_doubles")
+    if singular is not None:
+        outcome.notes.append(
+            f"the chain of {singular}'s policy is singular in doubles (a probability rounds "
+            "away next to 1): exact policy iteration from the most probable paths (Pmax) or "
+            "any policy (Pmin) solved it"
+        )
 
 
 def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:

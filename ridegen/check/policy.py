@@ -24,6 +24,7 @@ import scipy.sparse.linalg as sla
 from scipy.sparse.csgraph import breadth_first_order, dijkstra, reverse_cuthill_mckee
 
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
+from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
 DIRECT_SOLVE_STATES = 2000
@@ -65,6 +66,11 @@ EXTENDED_ROUNDING = float(np.finfo(EXTENDED).epsneg)
 
 EXTENDED_STEPS = 3
 """Refinement steps with residuals in extended precision behind a final error bound."""
+
+
+class SingularChain(RidegenError):
+    """A chain that leaves Q? in the model's numbers but not in doubles (see
+    :meth:`ChainSolver._factor`)."""
 
 
 @dataclass(frozen=True)
@@ -479,8 +485,24 @@ class ChainSolver:
         return added <= REUSE_ADDED * max(self.chain.nnz, 1)
 
     def _factor(self) -> None:
-        """Sparse LU in SuperLU's own (COLAMD) order, with partial pivoting."""
-        self.lu = sla.splu(self.system)
+        """Sparse LU in SuperLU's own (COLAMD) order, with partial pivoting.
+
+        The chains solved here leave Q? with probability 1 in the model's exact numbers (the
+        graph precomputation sees to it), but not always in doubles: 1 - 1e-17 is 1 as a
+        double, and a state left with probability 1e-17 becomes absorbing. Such a chain is
+        singular, and no floating method can say anything about its values.
+        """
+        try:
+            self.lu = sla.splu(self.system)
+        except RuntimeError as e:
+            raise SingularChain(
+                "the values cannot be computed in floating point: under the chosen policy some "
+                "states leave with a probability that doubles round away (1 - 1e-17 is 1 as a "
+                f"double), which makes the chain singular ({e})",
+                hint="for probabilities of a model whose probabilities are rational, the exact "
+                "mode (the default) solves it by exact policy iteration; expected rewards, and "
+                "models of floating probabilities, need Storm's exact engine (storm --exact)",
+            ) from None
         self.ordering = None
         self.fill = self.lu.nnz
         self.reused_order = False

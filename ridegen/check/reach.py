@@ -33,12 +33,19 @@ from ridegen.check.graph import check_sets, prob0a, prob0e, prob1a, prob1e
 from ridegen.check.iterate import (
     Precision,
     Solution,
+    initial_policy,
     interval_iteration,
     policy_iteration,
     value_iteration,
 )
 from ridegen.check.lp import linear_program
-from ridegen.check.policy import MaybeSystem, maybe_system, qualitative_policy, verify_policy
+from ridegen.check.policy import (
+    MaybeSystem,
+    SingularChain,
+    maybe_system,
+    qualitative_policy,
+    verify_policy,
+)
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -145,7 +152,18 @@ def until(
     else:
         chosen = _choose(method, system, stats)
         clock = time.perf_counter()
-        solution = _solve(chosen, system, maximize, epsilon)
+        try:
+            solution = _solve(chosen, system, maximize, epsilon)
+        except SingularChain:
+            if exact is False or mdp.exact is None:
+                raise
+            # exact policy iteration from a proper starting policy has the last word
+            stats["singular_in_doubles"] = chosen
+            chosen = "exact"
+            rows = initial_policy(system, maximize)
+            unsolved = Precision("none", None, "no floating values: the chain is singular")
+            solution = Solution(np.zeros(system.n_states), rows, chosen, False, unsolved)
+            exact = True
         stats["solve_seconds"] = time.perf_counter() - clock
         stats.update(solution.stats)
         precision = solution.precision
