@@ -595,6 +595,15 @@ def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> 
             "a double), which makes the chain singular"
         ) in out, out
         assert "internal error" not in err and "Result: 1.0 (exact: 1)" in out
+    # with a decimal reward the exact mode solves it: 1 per step for 10^17 expected steps
+    model.write_text(model.read_text().replace("1/3", "1"))
+    for direction in ("min", "max"):
+        code, out, err = run("check", str(model), "--prop", f'R{direction}=? [ F "goal" ]')
+        assert code == 0, (out, err)
+        assert "Result: 1e+17 (exact: 100000000000000000)" in out
+        assert "the chain of pi's policy is singular in doubles" in out
+    code, out, _ = run("check", str(model), "--prop", 'Rmin=? [ F "goal" ]', "--no-exact")
+    assert code == 2 and "which makes the chain singular" in out
 
 
 def test_a_probability_whose_chain_doubles_make_singular_is_solved_exactly(

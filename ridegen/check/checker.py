@@ -156,8 +156,7 @@ def _note_exact_skipped(stats: dict, outcome: PropertyResult) -> None:
     if singular is not None:
         outcome.notes.append(
             f"the chain of {singular}'s policy is singular in doubles (a probability rounds "
-            "away next to 1): exact policy iteration from the most probable paths (Pmax) or "
-            "any policy (Pmin) solved it"
+            "away next to 1): exact policy iteration from a proper policy solved it"
         )
 
 

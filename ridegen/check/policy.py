@@ -499,9 +499,9 @@ class ChainSolver:
                 "the values cannot be computed in floating point: under the chosen policy some "
                 "states leave with a probability that doubles round away (1 - 1e-17 is 1 as a "
                 f"double), which makes the chain singular ({e})",
-                hint="for probabilities of a model whose probabilities are rational, the exact "
-                "mode (the default) solves it by exact policy iteration; expected rewards, and "
-                "models of floating probabilities, need Storm's exact engine (storm --exact)",
+                hint="where every probability is rational (and every reward a decimal of at "
+                "most six places), the exact mode (the default) solves it by exact policy "
+                "iteration; otherwise Storm's exact engine (storm --exact) may",
             ) from None
         self.ordering = None
         self.fill = self.lu.nnz

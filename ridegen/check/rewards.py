@@ -47,6 +47,7 @@ from ridegen.check.policy import (
     DataError,
     Factoring,
     MaybeSystem,
+    SingularChain,
     chain_backward,
     induced_chain,
     maybe_system,
@@ -179,14 +180,24 @@ def reachability_reward(
     rounds = 0
     factoring: Factoring | None = None
     solved_rows: np.ndarray | None = None
+    singular = False
     while True:
         rounds += 1
         matrix, rhs = system.chain(rows)
         changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
-        solver = ChainSolver(
-            matrix, previous=factoring, changed=changed, data_error=system.data_error
-        )
+        try:
+            solver = ChainSolver(
+                matrix, previous=factoring, changed=changed, data_error=system.data_error
+            )
+        except SingularChain:
+            exact_possible = exact is not False and mdp.exact is not None
+            if not exact_possible or decimal_rewards(rewards[system.choices][~risky]) is None:
+                raise
+            # exact policy iteration from this (proper) policy has the last word
+            stats["singular_in_doubles"] = "pi"
+            singular = True
+            break
         solved_rows = rows
         factoring = solver.factoring
         x, _ = solver.solve(rhs)
@@ -207,13 +218,18 @@ def reachability_reward(
         attaining = q == best[system.row_state]
         better = system.first_row(attaining & improve[system.row_state])
         rows = np.where(improve, better, rows)
-    bellman = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
-    converged = not improve.any()
-    statement = policy_iteration_statement(solver.name, error_bound, bellman, converged, rounds)
-    values[system.states] = x
-    stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
-                 solve_seconds=time.perf_counter() - clock)  # fmt: skip
-    precision = Precision("verified" if converged else "none", error_bound, statement)
+    if singular:
+        precision = Precision("none", None, "no floating values: the chain is singular")
+        exact = True
+    else:
+        assert solver is not None
+        bellman = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
+        converged = not improve.any()
+        statement = policy_iteration_statement(solver.name, error_bound, bellman, converged, rounds)
+        values[system.states] = x
+        stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
+                     solve_seconds=time.perf_counter() - clock)  # fmt: skip
+        precision = Precision("verified" if converged else "none", error_bound, statement)
     exact_values: list[Fraction | float] | None = None
     if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
         clock = time.perf_counter()
