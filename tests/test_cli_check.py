@@ -598,9 +598,11 @@ def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> 
     # with a decimal reward the exact mode solves it: 1 per step for 10^17 expected steps
     model.write_text(model.read_text().replace("1/3", "1"))
     for direction in ("min", "max"):
-        code, out, err = run("check", str(model), "--prop", f'R{direction}=? [ F "goal" ]')
+        prop = f'R{direction}=? [ F "goal" ]'
+        code, out, err = run("check", str(model), "--prop", prop)
         assert code == 0, (out, err)
-        assert "Result: 1e+17 (exact: 100000000000000000)" in out
+        storm = storm_values_by_valuation(model, prop, exact=True)[(("s", 0),)]
+        assert storm == 10**17 and f"Result: 1e+17 (exact: {storm})" in out
         assert "the chain of pi's policy is singular in doubles" in out
     code, out, _ = run("check", str(model), "--prop", 'Rmin=? [ F "goal" ]', "--no-exact")
     assert code == 2 and "which makes the chain singular" in out
@@ -620,12 +622,15 @@ def test_a_probability_whose_chain_doubles_make_singular_is_solved_exactly(
         'endmodule\nlabel "goal" = s=1;\n'
     )
     prop = 'Pmax=? [ F "goal" ]'
+    assert storm_values_by_valuation(model, prop, exact=True)[(("s", 0),)] == Fraction(1, 2)
     for method in ("auto", "lp", "pi"):
         code, out, err = run("check", str(model), "--prop", prop, "--method", method)
         assert code == 0, (method, out, err)
         assert "Result: 0.5 (exact: 1/2)" in out and "Method: exact; exact:" in out
         assert f"the chain of {'lp' if method == 'auto' else method}'s policy is singular" in out
-    code, out, err = run("check", str(model), "--prop", prop.replace("max", "min"))
+    minimum = prop.replace("max", "min")
+    assert storm_values_by_valuation(model, minimum, exact=True)[(("s", 0),)] == Fraction(1, 2)
+    code, out, err = run("check", str(model), "--prop", minimum)
     assert code == 0 and "Result: 0.5 (exact: 1/2)" in out, (out, err)
     code, out, _ = run("check", str(model), "--prop", prop, "--no-exact")
     assert code == 2 and "which makes the chain singular" in out and "Result:" not in out

@@ -142,13 +142,14 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
         )
         outcome.values = outcome.reach.values
         outcome.exact_values = outcome.reach.exact_values
-        _note_exact_skipped(outcome.reach.stats, outcome)
+        _note_exact_values(outcome.reach.stats, outcome)
     _decide_bound(prop, outcome)
 
 
-def _note_exact_skipped(stats: dict, outcome: PropertyResult) -> None:
-    """Say why a model with exact probabilities got floating results (a user comparing with
-    PRISM's or Storm's exact engine wants to know)."""
+def _note_exact_values(stats: dict, outcome: PropertyResult) -> None:
+    """Say why a model with exact probabilities got floating results, or exact ones by a way
+    other than the floating policy (a user comparing with PRISM's or Storm's exact engine
+    wants to know)."""
     reason = stats.get("exact_skipped")
     if reason is not None:
         outcome.notes.append(f"floating point only: {reason}")
@@ -176,7 +177,7 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         )
         outcome.values = outcome.reward.values
         outcome.exact_values = outcome.reward.exact_values
-        _note_exact_skipped(outcome.reward.stats, outcome)
+        _note_exact_values(outcome.reward.stats, outcome)
     elif isinstance(path, Cumulative):
         outcome.bounded = cumulative_reward(
             mdp, state_rewards, action_rewards, path.step_bound, maximize

@@ -221,6 +221,12 @@ def worth_trying(mdp: MDP, system: MaybeSystem) -> bool:
     return mdp.exact is not None and system.n_states <= AUTO_EXACT_STATES
 
 
+def may_take_over(mdp: MDP, exact: bool | None) -> bool:
+    """Whether exact values may replace a floating solve that failed (a chain singular in
+    doubles): the model's probabilities are exact and the user did not ask for floats."""
+    return exact is not False and mdp.exact is not None
+
+
 def skipped_by_size(system: MaybeSystem) -> str:
     """Why exact=None did not try a model with exact probabilities (``stats["exact_skipped"]``)."""
     return (

@@ -155,7 +155,7 @@ def until(
         try:
             solution = _solve(chosen, system, maximize, epsilon)
         except SingularChain:
-            if exact is False or mdp.exact is None:
+            if not exact_solver.may_take_over(mdp, exact):
                 raise
             # exact policy iteration from a proper starting policy has the last word
             stats["singular_in_doubles"] = chosen

@@ -191,8 +191,8 @@ def reachability_reward(
                 matrix, previous=factoring, changed=changed, data_error=system.data_error
             )
         except SingularChain:
-            exact_possible = exact is not False and mdp.exact is not None
-            if not exact_possible or decimal_rewards(rewards[system.choices][~risky]) is None:
+            decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
+            if not (exact_solver.may_take_over(mdp, exact) and decimal):
                 raise
             # exact policy iteration from this (proper) policy has the last word
             stats["singular_in_doubles"] = "pi"
