@@ -89,6 +89,8 @@ def precision_claim(result: PropertyResult) -> str:
     precision = solved.precision
     if precision.kind in ("sound", "verified") and precision.bound is not None:
         return f"error <= {precision.bound:.1e}"
+    if precision.kind == "policy" and precision.bound is not None:
+        return f"policy's values: error <= {precision.bound:.1e}; optimum not bounded"
     if precision.kind == "estimated" and precision.bound is not None:
         return f"estimated error {precision.bound:.1e}, not guaranteed"
     if precision.kind == "none":

@@ -454,7 +454,9 @@ def test_floating_results_on_dyadic_models_are_the_rounded_fractions() -> None:
     """consensus K=16 with --no-exact: its probabilities are halves, so the doubles are the
     model's numbers, and the refinement in extended precision gives each result as the double
     nearest the exact fraction, with a bound to match (3.7e-12 with double residuals alone,
-    an error of 2 units in the last place)."""
+    an error of 2 units in the last place). The bound also covers the distance to the optimum:
+    each choice's Bellman gain, known to about 1e-18 in extended precision, over the 3,000
+    expected steps of the competing choices, within 2e-14."""
     model = str(QVBS / "consensus" / "consensus.2.prism")
     props = str(QVBS / "consensus" / "consensus.props")
     results = {}
@@ -471,7 +473,7 @@ def test_floating_results_on_dyadic_models_are_the_rounded_fractions() -> None:
         exact = Fraction(results["--exact"][name]["result_exact"])
         assert prop["result"] == float(exact), name
         assert abs(Fraction(prop["result"]) - exact) <= prop["precision_bound"], name
-        assert prop["precision_bound"] <= 1e-14 * max(1.0, float(exact)), name
+        assert prop["precision_bound"] <= 2e-14 * max(1.0, float(exact)), name
     assert floating >= 3
 
 

@@ -22,14 +22,13 @@ from check_models import (
 from check_models import to_fraction as fraction
 
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
-from ridegen.check.iterate import (
+from ridegen.check.iterate import interval_iteration, policy_iteration, value_iteration
+from ridegen.check.policy import (
     collapse_end_components,
     end_components,
-    interval_iteration,
-    policy_iteration,
-    value_iteration,
+    maybe_system,
+    verify_policy,
 )
-from ridegen.check.policy import maybe_system, verify_policy
 from ridegen.mdp import MDP
 
 

@@ -26,14 +26,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
+from ridegen.check.optimality import Optimality, certify_optimality
 from ridegen.check.policy import (
     ChainSolver,
     Factoring,
     MaybeSystem,
     attractor,
+    collapse_end_components,
     max_policy,
     min_policy,
     most_probable_policy,
@@ -63,9 +63,11 @@ class Precision:
 
     ``kind`` is one of ``exact`` (rational arithmetic, verified), ``sound`` (a proven interval:
     ``bound`` bounds |value - true value| up to floating-point rounding), ``verified`` (the
-    values are those of the returned policy, from its own linear solve, and no choice improves
-    by more than the stated Bellman residual), ``estimated`` (no guarantee; ``bound`` is an
-    estimate) or ``none`` (the method did not converge).
+    values are those of the returned policy, from its own linear solve; ``bound`` covers both
+    their distance from that policy's exact values and from the optimum, see
+    :mod:`ridegen.check.optimality`), ``policy`` (as ``verified``, but ``bound`` covers the
+    policy's values only: no certificate of optimality was found), ``estimated`` (no guarantee;
+    ``bound`` is an estimate) or ``none`` (the method did not converge).
     """
 
     kind: str
@@ -188,104 +190,6 @@ def value_iteration(
 
 # ----------------------------------------------------------------------------------------------
 # Maximal end components and the quotient
-
-
-def end_components(system: MaybeSystem) -> np.ndarray:
-    """The maximal end components of Q?: a component number per maybe state, -1 if in none.
-
-    The classic refinement: keep the rows that stay in Q?; repeatedly split the states into
-    strongly connected components of the graph of the kept rows, drop the rows that leave
-    their component (or enter a state without kept rows), until nothing changes. What is left
-    are the end components: each strongly connected by rows that never leave it.
-    """
-    k = system.n_states
-    matrix = system.matrix
-    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
-    alive = system.closed.copy()
-    label = np.full(k, -1, dtype=np.int64)
-    while True:
-        alive_state = np.bincount(system.row_state[alive], minlength=k) > 0
-        entries = alive[entry_row]
-        graph = sp.csr_array(
-            (
-                np.ones(int(entries.sum())),
-                (system.row_state[entry_row[entries]], matrix.indices[entries]),
-            ),
-            shape=(k, k),
-        )
-        _, component = connected_components(graph, directed=True, connection="strong")
-        label = np.where(alive_state, component, -1)
-        leaving = entries & (
-            (label[matrix.indices] < 0)
-            | (label[matrix.indices] != label[system.row_state[entry_row]])
-        )
-        still = alive & ~(np.bincount(entry_row[leaving], minlength=system.n_rows) > 0)
-        if np.array_equal(still, alive):
-            break
-        alive = still
-    # renumber the components 0..m-1, in the order of their labels (below k: no sort needed)
-    present = label >= 0
-    used = np.zeros(k, dtype=bool)
-    used[label[present]] = True
-    label[present] = (np.cumsum(used) - 1)[label[present]]
-    return label
-
-
-@dataclass(frozen=True)
-class Quotient:
-    """Q? with each maximal end component collapsed into one state.
-
-    ``state_of[i]`` is the quotient state of maybe state i; ``system`` holds the quotient's
-    rows: every row of the original except those staying inside their end component, with
-    targets mapped to quotient states (the probability of staying becomes a self-loop).
-    """
-
-    system: MaybeSystem
-    state_of: np.ndarray
-    n_components: int
-
-
-def collapse_end_components(system: MaybeSystem) -> Quotient:
-    """The quotient of :func:`end_components` (the identity when there is none)."""
-    label = end_components(system)
-    n_components = int(label.max(initial=-1)) + 1
-    if n_components == 0:
-        return Quotient(system, np.arange(system.n_states), 0)
-    k = system.n_states
-    singles = label < 0
-    state_of = np.empty(k, dtype=np.int64)
-    state_of[~singles] = label[~singles]
-    state_of[singles] = n_components + np.arange(int(singles.sum()))
-    size = n_components + int(singles.sum())
-    matrix = system.matrix
-    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
-    own = state_of[system.row_state]
-    inside_entry = state_of[matrix.indices] == own[entry_row]
-    outside = np.bincount(entry_row[~inside_entry], minlength=system.n_rows) > 0
-    internal = system.closed & ~outside & ~singles[system.row_state]
-    keep = np.flatnonzero(~internal)
-    keep = keep[np.argsort(own[keep], kind="stable")]
-    counts = np.bincount(own[keep], minlength=size)
-    if np.any(counts == 0):
-        raise AssertionError("an end component of Q? has no way out: the precomputation is wrong")
-    row_start = np.zeros(size + 1, dtype=np.int64)
-    np.cumsum(counts, out=row_start[1:])
-    rows = matrix[keep]
-    quotient_matrix = sp.csr_array(
-        (rows.data, state_of[rows.indices], rows.indptr), shape=(len(keep), size)
-    )
-    quotient_matrix.sum_duplicates()
-    quotient = MaybeSystem(
-        states=np.arange(size),
-        row_start=row_start,
-        choices=system.choices[keep],
-        row_state=own[keep],
-        matrix=quotient_matrix,
-        to_yes=system.to_yes[keep],
-        closed=system.closed[keep],
-        data_error=system.data_error,
-    )
-    return Quotient(quotient, state_of, n_components)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -491,6 +395,7 @@ def policy_iteration(
     look_ahead = True
     previous: np.ndarray | None = None
     solved_rows: np.ndarray | None = None
+    optimality: Optimality | None = None
     while True:
         iterations += 1
         matrix, rhs = system.chain(rows)
@@ -514,8 +419,18 @@ def policy_iteration(
             q = system.q(x)
             best = system.best(q, maximize)
             improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
-            if not improve.any() or iterations >= max_iterations:
+            if iterations >= max_iterations:
                 break
+            if not improve.any():
+                optimality = certify_optimality(
+                    system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
+                )
+                if not optimality.improving.any():
+                    break
+                # gains below the tolerance that add up: a sure gain, taken as classic switches
+                rows = _sure_switch(system, rows, q, optimality.improving, maximize)
+                previous = None
+                continue
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):
             look_ahead = False
         previous = x
@@ -531,5 +446,34 @@ def policy_iteration(
         "solve_residual": solve_residual,
         "solver": solver.name,
     }
-    precision = Precision("verified" if converged else "none", error_bound, statement)
+    if not converged or optimality is None:
+        precision = Precision("none", error_bound, statement)
+    else:
+        precision = optimality_precision(statement, error_bound, optimality)
+        stats.update(optimality_gain=optimality.gain, optimality_steps=optimality.steps)
     return Solution(x, rows, "pi", converged, precision, stats)
+
+
+def _sure_switch(
+    system: MaybeSystem, rows: np.ndarray, q: np.ndarray, improving: np.ndarray, maximize: bool
+) -> np.ndarray:
+    """Each state with a surely improving row takes its best such row (a classic switch)."""
+    sign = 1.0 if maximize else -1.0
+    score = np.where(improving, sign * q, -np.inf)
+    best = np.maximum.reduceat(score, system.row_start[:-1])
+    states = best > -np.inf
+    chosen = system.first_row(improving & (score == best[system.row_state]))
+    return np.where(states, chosen, rows)
+
+
+def optimality_precision(statement: str, error_bound: float, optimality: Optimality) -> Precision:
+    """``verified`` with a bound on the distance to the optimum, or ``policy`` (the bound holds
+    for the policy's values only) where no certificate was found."""
+    if np.isfinite(optimality.bound):
+        statement += (
+            f"; within {optimality.bound:.1e} of the optimum (no choice gains more than "
+            f"{optimality.gain:.1e} a step, over at most {optimality.steps:.3g} expected steps)"
+        )
+        return Precision("verified", max(error_bound, optimality.bound), statement)
+    statement += f"; the distance to the optimum is not bounded: {optimality.reason}"
+    return Precision("policy", error_bound, statement)

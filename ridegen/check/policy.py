@@ -21,7 +21,12 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
-from scipy.sparse.csgraph import breadth_first_order, dijkstra, reverse_cuthill_mckee
+from scipy.sparse.csgraph import (
+    breadth_first_order,
+    connected_components,
+    dijkstra,
+    reverse_cuthill_mckee,
+)
 
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
@@ -460,6 +465,8 @@ class ChainSolver:
         self.ordering: np.ndarray | None = None
         self.fill = 0
         self.reused_order = False
+        self.refined: np.ndarray | None = None
+        """The values of :meth:`certify` in :data:`EXTENDED`, before their rounding to doubles."""
         self.name = "lu"
         prefer_lu = prefer_lu or (previous is not None and previous.uses_lu)
         if self._may_reuse(previous, changed):
@@ -653,9 +660,11 @@ class ChainSolver:
         loosely (relative residual 1e-6).
         """
         if self.k == 0:
+            self.refined = x.astype(EXTENDED)
             return x, 0.0
         floor = self.rounding(x, rhs, EXTENDED_ROUNDING)
         refined, residual = self._refine_extended(x, rhs, floor)
+        self.refined = refined
         values = refined.astype(np.float64)
         if not np.array_equal(values, x):
             floor = self.rounding(values, rhs, EXTENDED_ROUNDING)
@@ -713,6 +722,108 @@ def solve_chain(
         x, bound = solver.certify(x, rhs)
         residual = solver.residual(x, rhs)
     return ChainSolution(np.clip(x, 0.0, 1.0), residual, solver.name, bound)
+
+
+# ----------------------------------------------------------------------------------------------
+# End components
+
+
+def end_components(system: MaybeSystem) -> np.ndarray:
+    """The maximal end components of Q?: a component number per maybe state, -1 if in none.
+
+    The classic refinement: keep the rows that stay in Q?; repeatedly split the states into
+    strongly connected components of the graph of the kept rows, drop the rows that leave
+    their component (or enter a state without kept rows), until nothing changes. What is left
+    are the end components: each strongly connected by rows that never leave it.
+    """
+    k = system.n_states
+    matrix = system.matrix
+    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
+    alive = system.closed.copy()
+    label = np.full(k, -1, dtype=np.int64)
+    while True:
+        alive_state = np.bincount(system.row_state[alive], minlength=k) > 0
+        entries = alive[entry_row]
+        graph = sp.csr_array(
+            (
+                np.ones(int(entries.sum())),
+                (system.row_state[entry_row[entries]], matrix.indices[entries]),
+            ),
+            shape=(k, k),
+        )
+        _, component = connected_components(graph, directed=True, connection="strong")
+        label = np.where(alive_state, component, -1)
+        leaving = entries & (
+            (label[matrix.indices] < 0)
+            | (label[matrix.indices] != label[system.row_state[entry_row]])
+        )
+        still = alive & ~(np.bincount(entry_row[leaving], minlength=system.n_rows) > 0)
+        if np.array_equal(still, alive):
+            break
+        alive = still
+    # renumber the components 0..m-1, in the order of their labels (below k: no sort needed)
+    present = label >= 0
+    used = np.zeros(k, dtype=bool)
+    used[label[present]] = True
+    label[present] = (np.cumsum(used) - 1)[label[present]]
+    return label
+
+
+@dataclass(frozen=True)
+class Quotient:
+    """Q? with each maximal end component collapsed into one state.
+
+    ``state_of[i]`` is the quotient state of maybe state i; ``system`` holds the quotient's
+    rows: every row of the original except those staying inside their end component, with
+    targets mapped to quotient states (the probability of staying becomes a self-loop).
+    """
+
+    system: MaybeSystem
+    state_of: np.ndarray
+    n_components: int
+
+
+def collapse_end_components(system: MaybeSystem) -> Quotient:
+    """The quotient of :func:`end_components` (the identity when there is none)."""
+    label = end_components(system)
+    n_components = int(label.max(initial=-1)) + 1
+    if n_components == 0:
+        return Quotient(system, np.arange(system.n_states), 0)
+    k = system.n_states
+    singles = label < 0
+    state_of = np.empty(k, dtype=np.int64)
+    state_of[~singles] = label[~singles]
+    state_of[singles] = n_components + np.arange(int(singles.sum()))
+    size = n_components + int(singles.sum())
+    matrix = system.matrix
+    entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
+    own = state_of[system.row_state]
+    inside_entry = state_of[matrix.indices] == own[entry_row]
+    outside = np.bincount(entry_row[~inside_entry], minlength=system.n_rows) > 0
+    internal = system.closed & ~outside & ~singles[system.row_state]
+    keep = np.flatnonzero(~internal)
+    keep = keep[np.argsort(own[keep], kind="stable")]
+    counts = np.bincount(own[keep], minlength=size)
+    if np.any(counts == 0):
+        raise AssertionError("an end component of Q? has no way out: the precomputation is wrong")
+    row_start = np.zeros(size + 1, dtype=np.int64)
+    np.cumsum(counts, out=row_start[1:])
+    rows = matrix[keep]
+    quotient_matrix = sp.csr_array(
+        (rows.data, state_of[rows.indices], rows.indptr), shape=(len(keep), size)
+    )
+    quotient_matrix.sum_duplicates()
+    quotient = MaybeSystem(
+        states=np.arange(size),
+        row_start=row_start,
+        choices=system.choices[keep],
+        row_state=own[keep],
+        matrix=quotient_matrix,
+        to_yes=system.to_yes[keep],
+        closed=system.closed[keep],
+        data_error=system.data_error,
+    )
+    return Quotient(quotient, state_of, n_components)
 
 
 # ----------------------------------------------------------------------------------------------

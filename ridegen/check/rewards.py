@@ -40,7 +40,8 @@ import numpy as np
 
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob0e, prob1a, prob1e
-from ridegen.check.iterate import Precision, policy_iteration_statement
+from ridegen.check.iterate import Precision, optimality_precision, policy_iteration_statement
+from ridegen.check.optimality import Optimality, certify_optimality
 from ridegen.check.policy import (
     ROUNDING,
     ChainSolver,
@@ -181,6 +182,7 @@ def reachability_reward(
     factoring: Factoring | None = None
     solved_rows: np.ndarray | None = None
     singular = False
+    optimality: Optimality | None = None
     while True:
         rounds += 1
         matrix, rhs = system.chain(rows)
@@ -213,8 +215,23 @@ def reachability_reward(
                 q = system.q(x)
             best = system.best(q, maximize)
             improve = sign * (best - q[rows]) > tolerance
-            if not improve.any() or rounds >= MAX_ROUNDS:
+            if rounds >= MAX_ROUNDS:
                 break
+            if not improve.any():
+                optimality = certify_optimality(
+                    system, x, rows, maximize, error_bound, solver, rounds + 2, rewards=True
+                )
+                if not optimality.improving.any():
+                    break
+                # gains below the tolerance that add up: a sure gain, taken as classic switches
+                improve = np.logical_or.reduceat(optimality.improving, system.row_start[:-1])
+                attaining = optimality.improving
+                score = np.where(attaining, sign * q, -np.inf)
+                top = np.maximum.reduceat(score, system.row_start[:-1])
+                rows = np.where(
+                    improve, system.first_row(attaining & (score == top[system.row_state])), rows
+                )
+                continue
         attaining = q == best[system.row_state]
         better = system.first_row(attaining & improve[system.row_state])
         rows = np.where(improve, better, rows)
@@ -229,7 +246,10 @@ def reachability_reward(
         values[system.states] = x
         stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
                      solve_seconds=time.perf_counter() - clock)  # fmt: skip
-        precision = Precision("verified" if converged else "none", error_bound, statement)
+        if converged and optimality is not None:
+            precision = optimality_precision(statement, error_bound, optimality)
+        else:
+            precision = Precision("none", error_bound, statement)
     exact_values: list[Fraction | float] | None = None
     if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
         clock = time.perf_counter()

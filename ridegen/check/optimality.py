@@ -1,0 +1,261 @@
+"""How far floating values may lie from the optimum, not only from the returned policy's values.
+
+Policy iteration (and the LP, which it polishes) stops when no choice beats the policy's values
+by more than a tolerance, and the policy's own linear solve bounds how far the values are from
+that policy's exact ones. Neither bounds the distance to the optimum: a choice that stays put
+with probability 1 - 1e-6 before reaching a state better by 1e-7 gains only 1e-13 a step, yet
+1e-7 in all (Pmax reported as 0.5 where it is 0.5000001).
+
+The certificate, in the model's exact numbers: let c bound every row's gain over the values v
+(its Bellman residual, computed in extended precision with its rounding and the doubles'
+distance from the model's numbers) and let W bound the expected steps (``W_s >= 1 + P_a W``).
+Then u = v + c W satisfies ``T u <= u``, since ``P_a u + b_a <= v_s + c + c (W_s - 1)``. On a
+system without end components every policy leaves Q? with probability 1, the Bellman operator
+has one fixed point, the optimum, and a super-solution lies above it (Pmax); for Pmin,
+v - c W lies below it. Pmin's Q? has no end component after Prob0E; Pmax's are collapsed first,
+each taking the largest value of its states.
+
+W need only hold on the rows that compete: a row whose gain is below -c (P_a W - W_s) keeps the
+inequality anyway. So W starts as the policy's own expected steps, a row that breaks its
+inequality is taken in, and W becomes the largest expected steps over the rows taken in
+(policy iteration for the maximum), until every row passes. Bad choices that dawdle (a road
+left with probability 1e-9) then do not inflate the bound of a policy that never takes them;
+on road maps the policy's own steps usually suffice, at the cost of one more solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ridegen.check.policy import (
+    EXTENDED,
+    EXTENDED_ROUNDING,
+    ROUNDING,
+    ChainSolver,
+    DataError,
+    Factoring,
+    MaybeSystem,
+    SingularChain,
+    collapse_end_components,
+    end_components,
+)
+
+STEPS_SLACK = 0.5
+"""The steps are accepted once every competitive row has ``W_s - P_a W`` at least this."""
+
+ADMISSION_ROUNDS = 20
+"""Times rows may be taken into the steps before the certificate gives up."""
+
+
+@dataclass(frozen=True)
+class Optimality:
+    """How far the optimum may lie beyond ``values`` (above for max, below for min).
+
+    ``bound`` is that distance over all maybe states (inf when no certificate was found:
+    ``reason`` says why); ``gain`` is c, ``steps`` the largest W. ``improving`` marks the rows
+    that beat their state's values by more than their rounding and ``values_error`` (the
+    distance of the values from the policy's exact ones): switching to them is a sure gain.
+    """
+
+    bound: float
+    gain: float
+    steps: float
+    improving: np.ndarray
+    reason: str = ""
+
+
+def _data_error(system: MaybeSystem) -> DataError:
+    if system.data_error is not None:
+        return system.data_error
+    width = int(np.diff(system.matrix.indptr).max(initial=0)) + 3
+    return DataError(width * ROUNDING, width * ROUNDING)
+
+
+def row_gains(
+    system: MaybeSystem, values: np.ndarray, maximize: bool, constant: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, its gain over its state's value, ``+-(P_a v + b_a - v_s)``, computed in
+    extended precision, and a bound on how far that may be from the gain in the model's exact
+    numbers (the rounding of the sum, and the doubles' distance from the model's numbers)."""
+    constant = system.to_yes if constant is None else constant
+    extended = system.matrix.astype(EXTENDED)
+    v = values.astype(EXTENDED)
+    q = extended @ v + constant.astype(EXTENDED)
+    sign = 1.0 if maximize else -1.0
+    gain = (sign * (q - v[system.row_state])).astype(np.float64)
+    width = np.diff(system.matrix.indptr) + 3
+    magnitude = np.abs(values).astype(np.float64) * (1.0 + 2.0 * ROUNDING)
+    moved = abs(system.matrix) @ magnitude
+    size = moved + np.abs(constant) + magnitude[system.row_state]
+    error = _data_error(system)
+    rounding = (
+        width * EXTENDED_ROUNDING * size
+        + error.matrix * moved
+        + error.constant * np.abs(constant)
+        + ROUNDING * np.abs(gain)  # the gain rounded to a double
+    ) * (1.0 + 8.0 * ROUNDING)
+    return gain, rounding
+
+
+def _steps_slack(system: MaybeSystem, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``W_s - P_a W`` per row, in extended precision, and its rounding as in
+    :func:`row_gains` (in the model's exact numbers, not the doubles')."""
+    w = steps.astype(EXTENDED)
+    slack = (w[system.row_state] - system.matrix.astype(EXTENDED) @ w).astype(np.float64)
+    width = np.diff(system.matrix.indptr) + 3
+    moved = abs(system.matrix) @ np.abs(steps)
+    error = _data_error(system)
+    rounding = (
+        width * EXTENDED_ROUNDING * (moved + steps[system.row_state])
+        + error.matrix * moved
+        + ROUNDING * np.abs(slack)
+    ) * (1.0 + 8.0 * ROUNDING)
+    return slack, rounding
+
+
+def certify_optimality(
+    system: MaybeSystem,
+    values: np.ndarray,
+    rows: np.ndarray,
+    maximize: bool,
+    values_error: float,
+    solver: ChainSolver | None = None,
+    max_solves: int = 10,
+    rewards: bool = False,
+) -> Optimality:
+    """The certificate of the module docstring for the policy ``rows`` and its ``values``.
+
+    ``solver`` holds ``rows``' chain (its steps are the first W where Q? has no end component);
+    ``max_solves`` caps the further chains solved for W (policy iteration passes its own rounds:
+    the certificate may at most double the work);
+    where it has certified the values, the certificate starts from them in extended precision
+    (the doubles' own rounding, up to 1e-16 a state, would be a gain of that size a step), and
+    the bound adds their rounding to doubles. With ``rewards`` the constants are expected
+    rewards (inf on the rows that risk an infinite reward, which the certificate leaves out:
+    no policy that minimises takes them); end components are not collapsed there, and an
+    Rmin system that has one (a loop of zero reward) gets no certificate.
+    """
+    final = 0.0
+    if solver is not None and solver.refined is not None:
+        final = ROUNDING * float(np.abs(values).max(initial=0.0))
+        values = solver.refined
+    finite = np.isfinite(system.to_yes)
+    if not finite.all():
+        improving = np.zeros(system.n_rows, dtype=bool)
+        kept = _restrict(system, finite)
+        rows = (np.cumsum(finite) - 1)[rows]
+        certificate = certify_optimality(
+            kept, values, rows, maximize, values_error, solver, max_solves, rewards
+        )
+        improving[finite] = certificate.improving
+        return replace(certificate, improving=improving)
+    gain, rounding = row_gains(system, values, maximize)
+    improving = gain > rounding + 2.0 * values_error
+    if rewards and not maximize and system.closed.any() and end_components(system).max() >= 0:
+        reason = "choices of zero reward can loop forever (an end component)"
+        return Optimality(np.inf, 0.0, np.inf, improving, reason)
+    work, state_of, v = system, np.arange(system.n_states), values
+    if maximize and not rewards and system.closed.any():
+        quotient = collapse_end_components(system)
+        if quotient.n_components:
+            work, state_of = quotient.system, quotient.state_of
+            v = np.full(work.n_states, -np.inf, dtype=values.dtype)
+            np.maximum.at(v, state_of, values)
+            gain, rounding = row_gains(work, v, maximize)
+            # a proper start (every policy of the quotient is): each state's best row
+            best = work.best(gain, True)
+            rows = work.first_row(gain == best[work.row_state])
+            solver = None
+    spread = float(np.max(v[state_of] - values, initial=0.0)) if work is not system else 0.0
+    c = max(float(np.max(gain + rounding, initial=0.0)), 0.0)
+    steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves)
+    if isinstance(steps, str):
+        return Optimality(np.inf, c, np.inf, improving, steps)
+    most = float(steps.max(initial=0.0))
+    bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
+    return Optimality(bound, c, most, improving)
+
+
+def _most_steps(
+    system: MaybeSystem,
+    excess: np.ndarray,
+    c: float,
+    rows: np.ndarray,
+    solver: ChainSolver | None,
+    max_solves: int,
+) -> np.ndarray | str:
+    """Expected steps W with ``excess_a <= c (W_s - P_a W)`` for every row and ``W_s >= 1 +
+    P_a W`` for the rows that compete, in the model's exact numbers; else why not found.
+
+    ``excess`` is each row's gain plus its rounding (at most c). The rows that compete start
+    as the policy ``rows`` alone (W its expected steps, from ``solver`` if given); a row that
+    breaks its inequality is taken in, and W becomes the largest expected steps over the rows
+    taken in, by policy iteration (a row switches when it adds :data:`STEPS_SLACK` steps).
+    """
+    k = system.n_states
+    ones = np.ones(k)
+    allowed = np.zeros(system.n_rows, dtype=bool)
+    allowed[rows] = True
+    factoring: Factoring | None = None
+    solved: np.ndarray | None = None
+    steps_system = replace(system, to_yes=np.ones(system.n_rows))
+    admissions = 0
+    solves = 0
+    while True:
+        if solver is None:
+            solves += 1
+            if solves > max_solves:
+                return (
+                    f"the expected steps of the choices within rounding of the best took more "
+                    f"than {max_solves} further solves"
+                )
+            matrix, _ = system.chain(rows)
+            changed = None if solved is None else rows != solved
+            try:
+                solver = ChainSolver(matrix, previous=factoring, changed=changed)
+            except SingularChain:
+                return "a chain of the expected steps is singular in doubles"
+        w, _ = solver.solve(ones)
+        if not np.all(np.isfinite(w)) or np.any(w < 1.0 - 1e-6):
+            return "the expected steps are beyond double precision"
+        factoring, solved = solver.factoring, rows
+        while True:
+            q = np.where(allowed, steps_system.q(w), -np.inf)
+            best = steps_system.best(q, True)
+            late = best > w + (1.0 - STEPS_SLACK)
+            if late.any():
+                break
+            slack, rounding = _steps_slack(system, w)
+            least = float((slack - rounding)[allowed].min(initial=1.0))
+            if least <= 0.0:
+                return "the expected steps are beyond double precision"
+            scaled = (slack - rounding) / least
+            failing = ~allowed & (excess > c * scaled)
+            if not failing.any():
+                return w / least * (1.0 + 4.0 * ROUNDING)
+            admissions += 1
+            if admissions > ADMISSION_ROUNDS:
+                return "the choices within rounding of the best do not settle"
+            allowed |= failing
+        better = system.first_row(q == best[system.row_state])
+        rows = np.where(late, better, rows)
+        solver = None
+
+
+def _restrict(system: MaybeSystem, keep: np.ndarray) -> MaybeSystem:
+    """``system`` with only the rows in ``keep`` (each state keeps at least one)."""
+    index = np.flatnonzero(keep)
+    counts = np.bincount(system.row_state[index], minlength=system.n_states)
+    row_start = np.zeros(system.n_states + 1, dtype=np.int64)
+    np.cumsum(counts, out=row_start[1:])
+    return replace(
+        system,
+        row_start=row_start,
+        choices=system.choices[index],
+        row_state=system.row_state[index],
+        matrix=system.matrix[index],
+        to_yes=system.to_yes[index],
+        closed=system.closed[index],
+    )

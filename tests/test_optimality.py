@@ -1,0 +1,145 @@
+"""The floating bound covers the distance to the optimum, not only the policy's own values.
+
+Each model hides a better choice below policy iteration's tolerance: it gains 2^-44 a step
+(the relative tolerance is 1e-12) but stays put for 2^20 steps on average before moving to a
+state better by 2^-24. Before the certificate, ridegen reported the worse value with an error
+bound near 1e-16 (and so did the LP, which policy iteration polishes).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from ridegen.check.optimality import certify_optimality
+from ridegen.check.policy import ChainSolver, maybe_system
+from ridegen.check.reach import until
+from ridegen.check.rewards import reachability_reward
+from ridegen.mdp import MDP
+
+STAY = 1.0 - 2.0**-20
+LEAVE = 2.0**-20
+BETTER = 2.0**-24
+
+
+def dawdling_choice(better: float) -> MDP:
+    """s0: go (goal or fail, 1/2 each) or wait (stay, else s1); s1: goal with 1/2 + better."""
+    return MDP.from_choices(
+        4,
+        [
+            (0, "go", {2: 0.5, 3: 0.5}),
+            (0, "wait", {0: STAY, 1: LEAVE}),
+            (1, "step", {2: 0.5 + better, 3: 0.5 - better}),
+            (2, "done", {2: 1.0}),
+            (3, "done", {3: 1.0}),
+        ],
+        initial_state=0,
+        labels={"goal": [2]},
+    )
+
+
+@pytest.mark.parametrize("method", ["pi", "lp"])
+@pytest.mark.parametrize("maximize", [True, False])
+def test_a_gain_below_the_tolerance_is_taken_and_the_bound_holds(
+    method: str, maximize: bool
+) -> None:
+    mdp = dawdling_choice(BETTER if maximize else -BETTER)
+    goal = np.array([False, False, True, False])
+    result = until(mdp, np.ones(4, dtype=bool), goal, maximize, method, exact=False)
+    exact = Fraction(1, 2) + (Fraction(BETTER) if maximize else -Fraction(BETTER))
+    value = result.values[0]
+    bound = result.precision.bound
+    assert result.precision.kind == "verified"
+    assert "of the optimum" in result.precision.statement
+    assert abs(Fraction(value) - exact) <= bound <= 1e-9
+    assert mdp.actions[mdp.choice_action[result.policy[0]]] == "wait"
+
+
+@pytest.mark.parametrize("maximize", [True, False])
+def test_a_reward_gain_below_the_tolerance_is_taken_and_the_bound_holds(maximize: bool) -> None:
+    """Rmin: go costs 1; wait costs nothing until it reaches s1, which costs 1 - 2^-27
+    (gain 2^-44 a step); Rmax the mirror image."""
+    better = 2.0**-27 if maximize else -(2.0**-27)
+    mdp = MDP.from_choices(
+        3,
+        [
+            (0, "go", {2: 1.0}),
+            (0, "wait", {0: 1.0 - 2.0**-17, 1: 2.0**-17}),
+            (1, "step", {2: 1.0}),
+            (2, "done", {2: 1.0}),
+        ],
+        initial_state=0,
+    )
+    action_rewards = np.array([1.0, 0.0, 1.0 + better, 0.0])
+    target = np.array([False, False, True])
+    result = reachability_reward(mdp, np.zeros(3), action_rewards, target, maximize, exact=False)
+    exact = 1 + Fraction(better)
+    precision = result.precision
+    assert precision.kind == "verified" and "of the optimum" in precision.statement
+    assert abs(Fraction(result.values[0]) - exact) <= precision.bound <= 1e-9
+    assert mdp.actions[mdp.choice_action[result.policy[0]]] == "wait"
+
+
+def tied_routes() -> tuple[MDP, np.ndarray]:
+    """s0 reaches the same coin flip directly (a) or one step later (b): an exact tie."""
+    mdp = MDP.from_choices(
+        5,
+        [
+            (0, "a", {1: 1.0}),
+            (0, "b", {2: 1.0}),
+            (1, "flip", {3: 0.5, 4: 0.5}),
+            (2, "on", {1: 1.0}),
+            (3, "done", {3: 1.0}),
+            (4, "done", {4: 1.0}),
+        ],
+        initial_state=0,
+    )
+    return mdp, np.array([False, False, False, True, False])
+
+
+def test_ties_weigh_the_longest_competing_route() -> None:
+    """The certificate's steps are those of the longer tied route (3 steps, not the policy's
+    2): the gain's rounding could be collected along either."""
+    mdp, goal = tied_routes()
+    result = until(mdp, np.ones(5, dtype=bool), goal, True, "pi", exact=False)
+    assert result.values[0] == 0.5
+    assert result.stats["optimality_steps"] == pytest.approx(3.0, rel=1e-9)
+    assert result.precision.kind == "verified"
+
+
+def test_without_the_solves_it_needs_the_certificate_says_so() -> None:
+    """Capped below the one further solve the tie needs, the bound covers the policy's values
+    only: the kind says so, and the report's claim too."""
+    from ridegen.check.iterate import optimality_precision
+
+    mdp, goal = tied_routes()
+    maybe = np.array([True, True, True, False, False])
+    system = maybe_system(mdp, goal, maybe)
+    rows = np.array([0, 2, 3])  # a, flip, on
+    matrix, rhs = system.chain(rows)
+    solver = ChainSolver(matrix, prefer_lu=True)
+    x, _ = solver.solve(rhs)
+    x, error = solver.certify(x, rhs)
+    certificate = certify_optimality(system, x, rows, True, error, solver, max_solves=0)
+    assert certificate.bound == np.inf and "further solves" in certificate.reason
+    precision = optimality_precision("policy iteration", error, certificate)
+    assert precision.kind == "policy" and precision.bound == error
+    assert "not bounded" in precision.statement
+    found = certify_optimality(system, x, rows, True, error, solver, max_solves=1)
+    assert found.bound < 1e-15 and found.steps == pytest.approx(3.0, rel=1e-9)
+
+
+def test_the_report_claims_only_the_policy_values_without_a_certificate() -> None:
+    from ridegen.check.iterate import Precision
+    from ridegen.report import precision_claim
+
+    class Solved:
+        precision = Precision("policy", 2e-16, "...")
+
+    class Result:
+        solved = Solved()
+
+    claim = precision_claim(Result())  # type: ignore[arg-type]
+    assert claim == "policy's values: error <= 2.0e-16; optimum not bounded"
