@@ -122,3 +122,45 @@ def test_floating_results_within_their_stated_bound(seed: int, tmp_path: Path) -
         assert bound is not None and error <= bound, (text_of_prop, method, error, bound)
         if mdp.dyadic_probabilities and method != "ii" and solved.method != "graph":
             assert bound <= 1e-15, (text_of_prop, method, bound)
+
+
+STIFF_MODELS = 200
+
+
+@pytest.mark.parametrize("seed", range(STIFF_MODELS))
+def test_stiff_floating_results_within_their_stated_bound_of_the_optimum(
+    seed: int, tmp_path: Path
+) -> None:
+    """Choices that stay put with probability 1 - 1e-6 (or move on with it) hide gains far
+    below policy iteration's tolerance; in doubles, LP's and policy iteration's bound still
+    holds against Storm's exact optimum in every state, unless the result says it covers the
+    policy's values only."""
+    rng = random.Random(7000 + seed)
+    text = random_prism_model(rng, labels=2)
+    text = text.replace("0.25:", "0.999999:").replace("0.75:", "0.000001:")
+    text = text.replace("0.2:", "0.0000001:").replace("0.3:", "0.4999999:")
+    path = tmp_path / f"stiff{seed}.nm"
+    path.write_text(text)
+    storm_path = tmp_path / f"stiff{seed}.storm.nm"
+    storm_path.write_text(text + "".join(f'label "{e}" = {x};\n' for x, e in EXPRESSIONS.items()))
+    model = load_model(read_source(path))
+    mdp = model.mdp
+    names = [v.name for v in mdp.variables]
+    method = ("lp", "pi")[seed % 2]
+    for text_of_prop in random_properties(rng):
+        prop = parse_property_text(text_of_prop, model)[0]
+        result = check_property(prop, Options(method=method, exact=False))
+        assert result.error is None, result.error
+        solved = result.solved
+        assert result.values is not None and solved is not None
+        if solved.precision.kind == "policy":
+            continue
+        assert solved.precision.kind in ("verified", "exact"), solved.precision
+        theirs = storm_values_by_valuation(storm_path, for_storm(text_of_prop), exact=True)
+        like = next(iter(theirs))
+        error = max(
+            abs(Fraction(float(result.values[s])) - theirs[valuation_key(names, row, like)])
+            for s, row in enumerate(mdp.state_values.tolist())
+        )
+        bound = solved.precision.bound
+        assert bound is not None and error <= bound, (text_of_prop, method, error, bound)

@@ -23,11 +23,12 @@ the rows of each state, so the cost per iteration is linear in the transitions.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ridegen.check.optimality import Optimality, certify_optimality
+from ridegen.check.optimality import Optimality, certify_optimality, surely_improving
 from ridegen.check.policy import (
     ChainSolver,
     Factoring,
@@ -396,8 +397,13 @@ def policy_iteration(
     previous: np.ndarray | None = None
     solved_rows: np.ndarray | None = None
     optimality: Optimality | None = None
+    seen: set[bytes] = set()
+    sure_only = False
     while True:
         iterations += 1
+        key = hashlib.blake2b(rows.tobytes(), digest_size=16).digest()
+        sure_only = sure_only or key in seen
+        seen.add(key)
         matrix, rhs = system.chain(rows)
         changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
@@ -411,7 +417,7 @@ def policy_iteration(
         q = system.q(x)
         best = system.best(q, maximize)
         improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
-        if not improve.any() or iterations >= max_iterations:
+        if sure_only or not improve.any() or iterations >= max_iterations:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
             x = np.clip(x, 0.0, 1.0)
@@ -421,14 +427,17 @@ def policy_iteration(
             improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
             if iterations >= max_iterations:
                 break
-            if not improve.any():
-                optimality = certify_optimality(
-                    system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
-                )
-                if not optimality.improving.any():
+            if sure_only or not improve.any():
+                # gains below the tolerance that add up, or a policy seen before (the solves'
+                # errors beyond the gains): only sure gains are taken, as classic switches
+                improving = surely_improving(system, x, maximize, error_bound, solver)
+                if not improving.any():
+                    improve[:] = False
+                    optimality = certify_optimality(
+                        system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
+                    )
                     break
-                # gains below the tolerance that add up: a sure gain, taken as classic switches
-                rows = _sure_switch(system, rows, q, optimality.improving, maximize)
+                rows = _sure_switch(system, rows, q, improving, maximize)
                 previous = None
                 continue
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):

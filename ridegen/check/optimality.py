@@ -115,6 +115,27 @@ def _steps_slack(system: MaybeSystem, steps: np.ndarray) -> tuple[np.ndarray, np
     return slack, rounding
 
 
+def surely_improving(
+    system: MaybeSystem,
+    values: np.ndarray,
+    maximize: bool,
+    values_error: float,
+    solver: ChainSolver | None = None,
+) -> np.ndarray:
+    """The rows that beat their state's value by more than their rounding and twice
+    ``values_error`` (the values' distance from the policy's exact ones): better in the model's
+    exact numbers, so switching to them cannot cycle (the values of ``solver.refined``, in
+    extended precision, where the solver has certified them)."""
+    if solver is not None and solver.refined is not None:
+        values = solver.refined
+    improving = np.zeros(system.n_rows, dtype=bool)
+    finite = np.isfinite(system.to_yes)
+    work = system if finite.all() else _restrict(system, finite)
+    gain, rounding = row_gains(work, values, maximize)
+    improving[finite] = gain > rounding + 2.0 * values_error
+    return improving
+
+
 def certify_optimality(
     system: MaybeSystem,
     values: np.ndarray,
