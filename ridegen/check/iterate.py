@@ -437,7 +437,7 @@ def policy_iteration(
                         system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
                     )
                     break
-                rows = _sure_switch(system, rows, q, improving, maximize)
+                rows = sure_switch(system, rows, q, improving, maximize)
                 previous = None
                 continue
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):
@@ -463,7 +463,7 @@ def policy_iteration(
     return Solution(x, rows, "pi", converged, precision, stats)
 
 
-def _sure_switch(
+def sure_switch(
     system: MaybeSystem, rows: np.ndarray, q: np.ndarray, improving: np.ndarray, maximize: bool
 ) -> np.ndarray:
     """Each state with a surely improving row takes its best such row (a classic switch)."""

@@ -40,7 +40,12 @@ import numpy as np
 
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob0e, prob1a, prob1e
-from ridegen.check.iterate import Precision, optimality_precision, policy_iteration_statement
+from ridegen.check.iterate import (
+    Precision,
+    optimality_precision,
+    policy_iteration_statement,
+    sure_switch,
+)
 from ridegen.check.optimality import Optimality, certify_optimality
 from ridegen.check.policy import (
     ROUNDING,
@@ -224,13 +229,7 @@ def reachability_reward(
                 if not optimality.improving.any():
                     break
                 # gains below the tolerance that add up: a sure gain, taken as classic switches
-                improve = np.logical_or.reduceat(optimality.improving, system.row_start[:-1])
-                attaining = optimality.improving
-                score = np.where(attaining, sign * q, -np.inf)
-                top = np.maximum.reduceat(score, system.row_start[:-1])
-                rows = np.where(
-                    improve, system.first_row(attaining & (score == top[system.row_state])), rows
-                )
+                rows = sure_switch(system, rows, q, optimality.improving, maximize)
                 continue
         attaining = q == best[system.row_state]
         better = system.first_row(attaining & improve[system.row_state])
