@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ridegen.check.optimality import Optimality, certify_optimality, surely_improving
+from ridegen.check.optimality import Optimality, certify_optimality
 from ridegen.check.policy import (
     ChainSolver,
     Factoring,
@@ -430,14 +430,13 @@ def policy_iteration(
             if sure_only or not improve.any():
                 # gains below the tolerance that add up, or a policy seen before (the solves'
                 # errors beyond the gains): only sure gains are taken, as classic switches
-                improving = surely_improving(system, x, maximize, error_bound, solver)
-                if not improving.any():
+                optimality = certify_optimality(
+                    system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
+                )
+                if not optimality.improving.any():
                     improve[:] = False
-                    optimality = certify_optimality(
-                        system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
-                    )
                     break
-                rows = sure_switch(system, rows, q, improving, maximize)
+                rows = sure_switch(system, rows, q, optimality.improving, maximize)
                 previous = None
                 continue
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):

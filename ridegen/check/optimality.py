@@ -38,6 +38,7 @@ from ridegen.check.policy import (
     Factoring,
     MaybeSystem,
     SingularChain,
+    assumed_data_error,
     collapse_end_components,
     end_components,
 )
@@ -69,8 +70,7 @@ class Optimality:
 def _data_error(system: MaybeSystem) -> DataError:
     if system.data_error is not None:
         return system.data_error
-    width = int(np.diff(system.matrix.indptr).max(initial=0)) + 3
-    return DataError(width * ROUNDING, width * ROUNDING)
+    return assumed_data_error(system.matrix)
 
 
 def row_gains(
@@ -115,27 +115,6 @@ def _steps_slack(system: MaybeSystem, steps: np.ndarray) -> tuple[np.ndarray, np
     return slack, rounding
 
 
-def surely_improving(
-    system: MaybeSystem,
-    values: np.ndarray,
-    maximize: bool,
-    values_error: float,
-    solver: ChainSolver | None = None,
-) -> np.ndarray:
-    """The rows that beat their state's value by more than their rounding and twice
-    ``values_error`` (the values' distance from the policy's exact ones): better in the model's
-    exact numbers, so switching to them cannot cycle (the values of ``solver.refined``, in
-    extended precision, where the solver has certified them)."""
-    if solver is not None and solver.refined is not None:
-        values = solver.refined
-    improving = np.zeros(system.n_rows, dtype=bool)
-    finite = np.isfinite(system.to_yes)
-    work = system if finite.all() else _restrict(system, finite)
-    gain, rounding = row_gains(work, values, maximize)
-    improving[finite] = gain > rounding + 2.0 * values_error
-    return improving
-
-
 def certify_optimality(
     system: MaybeSystem,
     values: np.ndarray,
@@ -153,10 +132,13 @@ def certify_optimality(
     the certificate may at most double the work);
     where it has certified the values, the certificate starts from them in extended precision
     (the doubles' own rounding, up to 1e-16 a state, would be a gain of that size a step), and
-    the bound adds their rounding to doubles. With ``rewards`` the constants are expected
-    rewards (inf on the rows that risk an infinite reward, which the certificate leaves out:
-    no policy that minimises takes them); end components are not collapsed there, and an
-    Rmin system that has one (a loop of zero reward) gets no certificate.
+    the bound adds their rounding to doubles. Where some rows surely improve (``improving``:
+    better than their state's value by more than their rounding and twice ``values_error``, the
+    values' distance from the policy's exact ones, hence better in the model's exact numbers),
+    no certificate is made: the caller switches to them, which cannot cycle. With ``rewards``
+    the constants are expected rewards (inf on the rows that risk an infinite reward, which the
+    certificate leaves out: no policy that minimises takes them); end components are not
+    collapsed there, and an Rmin system that has one (a loop of zero reward) gets no certificate.
     """
     final = 0.0
     if solver is not None and solver.refined is not None:
@@ -174,6 +156,8 @@ def certify_optimality(
         return replace(certificate, improving=improving)
     gain, rounding = row_gains(system, values, maximize)
     improving = gain > rounding + 2.0 * values_error
+    if improving.any():
+        return Optimality(np.inf, 0.0, np.inf, improving, "some choices surely gain")
     if rewards and not maximize and system.closed.any() and end_components(system).max() >= 0:
         reason = "choices of zero reward can loop forever (an end component)"
         return Optimality(np.inf, 0.0, np.inf, improving, reason)

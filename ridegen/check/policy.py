@@ -91,6 +91,13 @@ class DataError:
 EXACT_DATA = DataError(0.0, 0.0)
 
 
+def assumed_data_error(matrix: sp.csr_array) -> DataError:
+    """Numbers of unknown origin: doubles near the model's numbers, the constants summed from
+    at most as many terms as the widest row of ``matrix``."""
+    width = int(np.diff(matrix.indptr).max(initial=0)) + 3
+    return DataError(width * ROUNDING, width * ROUNDING)
+
+
 def model_data_error(mdp: MDP, choices: np.ndarray) -> DataError:
     """The :class:`DataError` of the rows ``choices`` of ``mdp`` and their sums into Qyes.
 
@@ -120,7 +127,7 @@ class MaybeSystem:
     summed per row; the rest of a row's mass goes to Qno. ``closed`` marks the rows all of whose
     successors lie in Q? (decided structurally, not by summing floats). ``data_error`` says how
     far these numbers may be from the model's exact ones (None: unknown, and assumed as
-    :meth:`ChainSolver._assumed_data_error` says).
+    :func:`assumed_data_error` says).
     """
 
     states: np.ndarray
@@ -459,7 +466,7 @@ class ChainSolver:
         k = matrix.shape[0]
         self.k = k
         self.chain = matrix
-        self.data_error = data_error if data_error is not None else self._assumed_data_error()
+        self.data_error = data_error if data_error is not None else assumed_data_error(matrix)
         self.system = (sp.eye_array(k, format="csr") - matrix).tocsc()
         self.lu: sla.SuperLU | None = None
         self.ordering: np.ndarray | None = None
@@ -589,12 +596,6 @@ class ChainSolver:
                 break
             x, residual = better, better_residual
         return x, residual
-
-    def _assumed_data_error(self) -> DataError:
-        """Numbers of unknown origin: doubles near the model's numbers, the constants summed
-        from at most as many terms as the widest row."""
-        width = int(np.diff(self.chain.indptr).max(initial=0)) + 3
-        return DataError(width * ROUNDING, width * ROUNDING)
 
     def rounding(self, x: np.ndarray, rhs: np.ndarray, unit: float = ROUNDING) -> float:
         """A bound on the residual ``rhs - (I - P) x`` of the model's exact numbers, beyond the
