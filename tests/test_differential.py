@@ -13,15 +13,19 @@ import random
 from fractions import Fraction
 from pathlib import Path
 
+import numpy as np
 import pytest
 from generators import random_prism_model
 from references import storm_values_by_valuation, valuation_key
 
-from ridegen.check.checker import Options, check_property
-from ridegen.check.reach import verify_policy
+from ridegen.check.checker import Options, PropertyResult, check_property
+from ridegen.check.reach import ReachabilityResult, verify_policy
+from ridegen.check.rewards import RewardResult
 from ridegen.files import read_source
+from ridegen.mdp import MDP
 from ridegen.pctl import parse_property_text
 from ridegen.prism import load_model
+from ridegen.prism.model import Model
 
 MODELS = 200
 
@@ -83,6 +87,39 @@ def test_generated_model_against_storm(seed: int, tmp_path: Path) -> None:
         assert deviation <= 1e-8, (text, method, deviation)
 
 
+def load_beside_storm(stem: Path, text: str) -> tuple[Model, Path]:
+    """The model of ``text`` as ridegen loads it, and its file for Storm, with the state
+    formulas of :data:`EXPRESSIONS` as labels."""
+    path = stem.with_suffix(".nm")
+    path.write_text(text)
+    storm_path = stem.with_suffix(".storm.nm")
+    storm_path.write_text(text + "".join(f'label "{e}" = {x};\n' for x, e in EXPRESSIONS.items()))
+    return load_model(read_source(path)), storm_path
+
+
+def check_in_doubles(
+    text: str, model: Model, method: str
+) -> tuple[PropertyResult, ReachabilityResult | RewardResult]:
+    """The property ``text`` checked by ``method`` in floating point alone, with its solution."""
+    prop = parse_property_text(text, model)[0]
+    result = check_property(prop, Options(method=method, exact=False))
+    assert result.error is None, result.error
+    solved = result.solved
+    assert result.values is not None and solved is not None
+    return result, solved
+
+
+def error_against_storm(storm_path: Path, prop: str, mdp: MDP, values: np.ndarray) -> Fraction:
+    """The largest distance, over all states, of ``values`` from Storm's exact values."""
+    names = [v.name for v in mdp.variables]
+    theirs = storm_values_by_valuation(storm_path, for_storm(prop), exact=True)
+    like = next(iter(theirs))
+    return max(
+        abs(Fraction(float(values[s])) - theirs[valuation_key(names, row, like)])
+        for s, row in enumerate(mdp.state_values.tolist())
+    )
+
+
 FLOATING_MODELS = 60
 
 
@@ -96,28 +133,14 @@ def test_floating_results_within_their_stated_bound(seed: int, tmp_path: Path) -
     dyadic = seed % 2 == 0
     if not dyadic:
         text = text.replace("0.25:", "0.3:").replace("0.75:", "0.7:")
-    path = tmp_path / f"floating{seed}.nm"
-    path.write_text(text)
-    storm_path = tmp_path / f"floating{seed}.storm.nm"
-    storm_path.write_text(text + "".join(f'label "{e}" = {x};\n' for x, e in EXPRESSIONS.items()))
-    model = load_model(read_source(path))
+    model, storm_path = load_beside_storm(tmp_path / f"floating{seed}", text)
     mdp = model.mdp
     if not any(f"{p}:" in text for p in (0.2, 0.3, 0.7)):
         assert mdp.dyadic_probabilities, text
-    names = [v.name for v in mdp.variables]
     method = ("lp", "pi", "ii")[seed % 3]
     for text_of_prop in random_properties(rng):
-        prop = parse_property_text(text_of_prop, model)[0]
-        result = check_property(prop, Options(method=method, exact=False))
-        assert result.error is None, result.error
-        solved = result.solved
-        assert result.values is not None and solved is not None
-        theirs = storm_values_by_valuation(storm_path, for_storm(text_of_prop), exact=True)
-        like = next(iter(theirs))
-        error = max(
-            abs(Fraction(float(result.values[s])) - theirs[valuation_key(names, row, like)])
-            for s, row in enumerate(mdp.state_values.tolist())
-        )
+        result, solved = check_in_doubles(text_of_prop, model, method)
+        error = error_against_storm(storm_path, text_of_prop, mdp, result.values)
         bound = solved.precision.bound
         assert bound is not None and error <= bound, (text_of_prop, method, error, bound)
         if mdp.dyadic_probabilities and method != "ii" and solved.method != "graph":
@@ -139,28 +162,14 @@ def test_stiff_floating_results_within_their_stated_bound_of_the_optimum(
     text = random_prism_model(rng, labels=2)
     text = text.replace("0.25:", "0.999999:").replace("0.75:", "0.000001:")
     text = text.replace("0.2:", "0.0000001:").replace("0.3:", "0.4999999:")
-    path = tmp_path / f"stiff{seed}.nm"
-    path.write_text(text)
-    storm_path = tmp_path / f"stiff{seed}.storm.nm"
-    storm_path.write_text(text + "".join(f'label "{e}" = {x};\n' for x, e in EXPRESSIONS.items()))
-    model = load_model(read_source(path))
+    model, storm_path = load_beside_storm(tmp_path / f"stiff{seed}", text)
     mdp = model.mdp
-    names = [v.name for v in mdp.variables]
     method = ("lp", "pi")[seed % 2]
     for text_of_prop in random_properties(rng):
-        prop = parse_property_text(text_of_prop, model)[0]
-        result = check_property(prop, Options(method=method, exact=False))
-        assert result.error is None, result.error
-        solved = result.solved
-        assert result.values is not None and solved is not None
+        result, solved = check_in_doubles(text_of_prop, model, method)
         if solved.precision.kind == "policy":
             continue
         assert solved.precision.kind in ("verified", "exact"), solved.precision
-        theirs = storm_values_by_valuation(storm_path, for_storm(text_of_prop), exact=True)
-        like = next(iter(theirs))
-        error = max(
-            abs(Fraction(float(result.values[s])) - theirs[valuation_key(names, row, like)])
-            for s, row in enumerate(mdp.state_values.tolist())
-        )
+        error = error_against_storm(storm_path, text_of_prop, mdp, result.values)
         bound = solved.precision.bound
         assert bound is not None and error <= bound, (text_of_prop, method, error, bound)
