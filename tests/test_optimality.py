@@ -143,3 +143,52 @@ def test_the_report_claims_only_the_policy_values_without_a_certificate() -> Non
 
     claim = precision_claim(Result())  # type: ignore[arg-type]
     assert claim == "policy's values: error <= 2.0e-16; optimum not bounded"
+
+
+def test_rmin_through_a_loop_of_zero_reward_is_certified() -> None:
+    """Rmin where s0 and s1 pass the robot back and forth for free (an end component of zero
+    reward): s0 may go for 1, s1 may wait to reach s2, which costs 1 - 2^-27 (gain 2^-44 a
+    step). The certificate collapses the loop and bounds the distance to the optimum."""
+    mdp = MDP.from_choices(
+        4,
+        [
+            (0, "go", {3: 1.0}),
+            (0, "loop", {1: 1.0}),
+            (1, "back", {0: 1.0}),
+            (1, "wait", {1: 1.0 - 2.0**-17, 2: 2.0**-17}),
+            (2, "step", {3: 1.0}),
+            (3, "done", {3: 1.0}),
+        ],
+        initial_state=0,
+    )
+    action_rewards = np.array([1.0, 0.0, 0.0, 0.0, 1.0 - 2.0**-27, 0.0])
+    target = np.array([False, False, False, True])
+    result = reachability_reward(mdp, np.zeros(4), action_rewards, target, False, exact=False)
+    precision = result.precision
+    assert precision.kind == "verified" and "of the optimum" in precision.statement
+    exact = 1 - Fraction(2) ** -27
+    for state in (0, 1, 2):
+        assert abs(Fraction(result.values[state]) - exact) <= precision.bound <= 1e-9
+    assert [mdp.actions[mdp.choice_action[result.policy[s]]] for s in (0, 1)] == ["loop", "wait"]
+
+
+def test_a_reward_gain_counts_against_its_own_state_value() -> None:
+    """A state worth 10^12 (a reward of 1 a step, left with probability 1e-12) beside one
+    worth 10 with a choice 10^-5 cheaper: a tolerance relative to the largest value (1.0)
+    would hide the cheaper choice, and the doubles' 1e-5 relative error in 1e-12 makes the
+    values' error too large for the gain to count as sure."""
+    mdp = MDP.from_choices(
+        3,
+        [
+            (0, "go", {2: 1.0}),
+            (0, "alt", {2: 1.0}),
+            (1, "spin", {1: 1.0 - 1e-12, 2: 1e-12}),
+            (2, "done", {2: 1.0}),
+        ],
+        initial_state=0,
+    )
+    action_rewards = np.array([10.0, 10.0 - 1e-5, 1.0, 0.0])
+    target = np.array([False, False, True])
+    result = reachability_reward(mdp, np.zeros(3), action_rewards, target, False, exact=False)
+    assert mdp.actions[mdp.choice_action[result.policy[0]]] == "alt"
+    assert result.values[0] == 10.0 - 1e-5

@@ -13,7 +13,10 @@ Then u = v + c W satisfies ``T u <= u``, since ``P_a u + b_a <= v_s + c + c (W_s
 system without end components every policy leaves Q? with probability 1, the Bellman operator
 has one fixed point, the optimum, and a super-solution lies above it (Pmax); for Pmin,
 v - c W lies below it. Pmin's Q? has no end component after Prob0E; Pmax's are collapsed first,
-each taking the largest value of its states.
+each taking the largest value of its states. For expected rewards, Rmax's Q? (Prob1A) has none;
+for Rmin a sub-solution lies below the value of every proper policy, hence below the optimum,
+and its loops of zero reward, where W would be infinite, are collapsed, each taking the
+smallest value of its states.
 
 W need only hold on the rows that compete: a row whose gain is below -c (P_a W - W_s) keeps the
 inequality anyway. So W starts as the policy's own expected steps, a row that breaks its
@@ -39,8 +42,8 @@ from ridegen.check.policy import (
     MaybeSystem,
     SingularChain,
     assumed_data_error,
+    attractor,
     collapse_end_components,
-    end_components,
 )
 
 STEPS_SLACK = 0.5
@@ -137,8 +140,10 @@ def certify_optimality(
     values' distance from the policy's exact ones, hence better in the model's exact numbers),
     no certificate is made: the caller switches to them, which cannot cycle. With ``rewards``
     the constants are expected rewards (inf on the rows that risk an infinite reward, which the
-    certificate leaves out: no policy that minimises takes them); end components are not
-    collapsed there, and an Rmin system that has one (a loop of zero reward) gets no certificate.
+    certificate leaves out: no policy that minimises takes them). End components are collapsed
+    where they would make the steps infinite: Pmax's, and Rmin's loops of zero reward (moving
+    inside one is free, so the optimum is one value over it); a proper policy of the quotient
+    starts the steps, from each component's best rows where they lead to the target.
     """
     final = 0.0
     if solver is not None and solver.refined is not None:
@@ -158,22 +163,22 @@ def certify_optimality(
     improving = gain > rounding + 2.0 * values_error
     if improving.any():
         return Optimality(np.inf, 0.0, np.inf, improving, "some choices surely gain")
-    if rewards and not maximize and system.closed.any() and end_components(system).max() >= 0:
-        reason = "choices of zero reward can loop forever (an end component)"
-        return Optimality(np.inf, 0.0, np.inf, improving, reason)
     work, state_of, v = system, np.arange(system.n_states), values
-    if maximize and not rewards and system.closed.any():
-        quotient = collapse_end_components(system)
+    # Pmax: the end components of Q?; Rmin: those of zero reward (Pmin, Rmax have none)
+    collapsible = system.closed & (system.to_yes == 0.0) if rewards else system.closed
+    if maximize != rewards and collapsible.any():
+        quotient = collapse_end_components(replace(system, closed=collapsible))
         if quotient.n_components:
-            work, state_of = quotient.system, quotient.state_of
-            v = np.full(work.n_states, -np.inf, dtype=values.dtype)
-            np.maximum.at(v, state_of, values)
+            work = replace(quotient.system, closed=system.closed[quotient.kept])
+            state_of = quotient.state_of
+            v = np.full(work.n_states, -np.inf if maximize else np.inf, dtype=values.dtype)
+            (np.maximum if maximize else np.minimum).at(v, state_of, values)
             gain, rounding = row_gains(work, v, maximize)
-            # a proper start (every policy of the quotient is): each state's best row
-            best = work.best(gain, True)
-            rows = work.first_row(gain == best[work.row_state])
+            rows = _proper_start(work, gain)
             solver = None
-    spread = float(np.max(v[state_of] - values, initial=0.0)) if work is not system else 0.0
+    spread = 0.0
+    if work is not system:  # how far the states' values lie from their component's
+        spread = float(np.max(np.abs(v[state_of] - values), initial=0.0))
     c = max(float(np.max(gain + rounding, initial=0.0)), 0.0)
     steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves)
     if isinstance(steps, str):
@@ -181,6 +186,18 @@ def certify_optimality(
     most = float(steps.max(initial=0.0))
     bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
     return Optimality(bound, c, most, improving)
+
+
+def _proper_start(system: MaybeSystem, gain: np.ndarray) -> np.ndarray:
+    """A proper policy of a quotient: each state's row of best gain where those rows lead to
+    the target, elsewhere rows that get closer to where they do (an attractor)."""
+    reaching = replace(system, to_yes=(~system.closed).astype(np.float64))
+    rows = attractor(reaching, gain == system.best(gain, True)[system.row_state])
+    undecided = rows < 0
+    if undecided.any():
+        everywhere = np.ones(system.n_rows, dtype=bool)
+        rows = np.where(undecided, attractor(reaching, everywhere, seeded=~undecided), rows)
+    return rows
 
 
 def _most_steps(

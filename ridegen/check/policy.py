@@ -776,12 +776,14 @@ class Quotient:
 
     ``state_of[i]`` is the quotient state of maybe state i; ``system`` holds the quotient's
     rows: every row of the original except those staying inside their end component, with
-    targets mapped to quotient states (the probability of staying becomes a self-loop).
+    targets mapped to quotient states (the probability of staying becomes a self-loop);
+    ``kept[r]`` is the original row of quotient row r.
     """
 
     system: MaybeSystem
     state_of: np.ndarray
     n_components: int
+    kept: np.ndarray
 
 
 def collapse_end_components(system: MaybeSystem) -> Quotient:
@@ -789,7 +791,7 @@ def collapse_end_components(system: MaybeSystem) -> Quotient:
     label = end_components(system)
     n_components = int(label.max(initial=-1)) + 1
     if n_components == 0:
-        return Quotient(system, np.arange(system.n_states), 0)
+        return Quotient(system, np.arange(system.n_states), 0, np.arange(system.n_rows))
     k = system.n_states
     singles = label < 0
     state_of = np.empty(k, dtype=np.int64)
@@ -824,7 +826,7 @@ def collapse_end_components(system: MaybeSystem) -> Quotient:
         closed=system.closed[keep],
         data_error=system.data_error,
     )
-    return Quotient(quotient, state_of, n_components)
+    return Quotient(quotient, state_of, n_components, keep)
 
 
 # ----------------------------------------------------------------------------------------------

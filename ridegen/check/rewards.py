@@ -24,7 +24,9 @@ with positive probability (:func:`ridegen.check.policy.missing_policy`), where R
 choice does and the first is taken.
 
 The values reported are those of the returned policy, from its own linear solve, with the
-solve's error bound and the largest Bellman residual (as for probabilities). Where the
+solve's error bound, the largest Bellman residual and a bound on the distance to the optimum
+(:mod:`ridegen.check.optimality`), as for probabilities; as there, a policy seen again (solve
+errors beyond the gains) leaves only sure gains to take. Where the
 probabilities are exact and every reward is a short decimal (integers, 0.5, 2.25: what reward
 expressions usually give), small models get exact values, certified optimal by exact policy
 iteration as in :mod:`ridegen.check.exact`.
@@ -32,6 +34,7 @@ iteration as in :mod:`ridegen.check.exact`.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
@@ -64,7 +67,7 @@ from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
 RELATIVE_TOLERANCE = 1e-12
-"""A choice improves a state only by more than this, relative to the values' size."""
+"""A choice improves a state only by more than this, relative to the state's value."""
 
 MAX_ROUNDS = 10_000
 
@@ -188,8 +191,13 @@ def reachability_reward(
     solved_rows: np.ndarray | None = None
     singular = False
     optimality: Optimality | None = None
+    seen: set[bytes] = set()
+    sure_only = False
     while True:
         rounds += 1
+        key = hashlib.blake2b(rows.tobytes(), digest_size=16).digest()
+        sure_only = sure_only or key in seen
+        seen.add(key)
         matrix, rhs = system.chain(rows)
         changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
@@ -208,27 +216,22 @@ def reachability_reward(
         solved_rows = rows
         factoring = solver.factoring
         x, _ = solver.solve(rhs)
-        with np.errstate(invalid="ignore"):
-            q = system.q(x)
-        best = system.best(q, maximize)
-        tolerance = RELATIVE_TOLERANCE * max(1.0, float(np.abs(x).max(initial=0.0)))
-        improve = sign * (best - q[rows]) > tolerance
-        if not improve.any() or rounds >= MAX_ROUNDS:
+        q, best, improve = _improvement(system, x, rows, maximize)
+        if sure_only or not improve.any() or rounds >= MAX_ROUNDS:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
-            with np.errstate(invalid="ignore"):
-                q = system.q(x)
-            best = system.best(q, maximize)
-            improve = sign * (best - q[rows]) > tolerance
+            q, best, improve = _improvement(system, x, rows, maximize)
             if rounds >= MAX_ROUNDS:
                 break
-            if not improve.any():
+            if sure_only or not improve.any():
+                # gains below the tolerance that add up, or a policy seen before (the solves'
+                # errors beyond the gains): only sure gains are taken, as classic switches
                 optimality = certify_optimality(
                     system, x, rows, maximize, error_bound, solver, rounds + 2, rewards=True
                 )
                 if not optimality.improving.any():
+                    improve[:] = False
                     break
-                # gains below the tolerance that add up: a sure gain, taken as classic switches
                 rows = sure_switch(system, rows, q, optimality.improving, maximize)
                 continue
         attaining = q == best[system.row_state]
@@ -265,6 +268,21 @@ def reachability_reward(
     policy[system.states] = system.choices[rows]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats)  # fmt: skip
+
+
+def _improvement(
+    system: MaybeSystem, x: np.ndarray, rows: np.ndarray, maximize: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each row's Bellman step from ``x``, each state's best, and the states whose best beats
+    their policy's row by more than :data:`RELATIVE_TOLERANCE` of their own value (a tolerance
+    relative to the largest value would hide gains of 1e-6 at states worth 10 behind values
+    of 10^6 elsewhere)."""
+    with np.errstate(invalid="ignore"):
+        q = system.q(x)
+    best = system.best(q, maximize)
+    sign = 1.0 if maximize else -1.0
+    tolerance = RELATIVE_TOLERANCE * np.maximum(np.abs(x), np.abs(best))
+    return q, best, sign * (best - q[rows]) > tolerance
 
 
 def policy_reward_values(
