@@ -53,3 +53,31 @@ def random_prism_model(rng: random.Random, labels: int = 0) -> str:
     for k in range(labels):
         lines.append(f'label "l{k}" = {guard(rng.randrange(modules))};')
     return "\n".join(lines) + "\n"
+
+
+def random_reward_model(rng: random.Random) -> str:
+    """A generated model with a reward structure of state and action rewards (zeros too).
+
+    A do-nothing command keeps it free of deadlocks: at a deadlock, Storm drops the state's
+    rewards where PRISM (and ridegen) keep them, which would make C<=k and I=k differ.
+    """
+    text = random_prism_model(rng, labels=1).replace(
+        "endmodule", "  [] true -> true;\nendmodule", 1
+    )
+    items = [
+        f"  true : {rng.choice([0, 1, 2])};",
+        f"  v0>1 : {rng.choice([0, 3])};",
+        f"  [] g=0 : {rng.choice([0, 5, 0.25])};",
+    ]
+    if "[a]" in text:
+        items.append(f"  [a] true : {rng.choice([0, 1])};")
+    state_reward = f"  true : {rng.choice([0, 1, 2])};\n"  # I=k needs some state reward
+    chosen = state_reward + "\n".join(rng.sample(items, rng.randint(0, len(items))))
+    return f'{text}rewards "r"\n{chosen}\nendrewards\n'
+
+
+def stiffen(text: str) -> str:
+    """The generated model with choices that stay put with probability 1 - 1e-6 (or move on
+    with it) and branches of 1e-7: gains far below a solver's tolerance that add up."""
+    text = text.replace("0.25:", "0.999999:").replace("0.75:", "0.000001:")
+    return text.replace("0.2:", "0.0000001:").replace("0.3:", "0.4999999:")

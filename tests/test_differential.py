@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from generators import random_prism_model
+from generators import random_prism_model, random_reward_model, stiffen
 from references import storm_values_by_valuation, valuation_key
 
 from ridegen.check.checker import Options, PropertyResult, check_property
@@ -109,15 +109,22 @@ def check_in_doubles(
     return result, solved
 
 
-def error_against_storm(storm_path: Path, prop: str, mdp: MDP, values: np.ndarray) -> Fraction:
-    """The largest distance, over all states, of ``values`` from Storm's exact values."""
+def error_against_storm(
+    storm_path: Path, prop: str, mdp: MDP, values: np.ndarray
+) -> Fraction | float:
+    """The largest distance, over all states, of ``values`` from Storm's exact values (an
+    infinite expected reward is at distance 0 from infinity and infinitely far from the rest)."""
     names = [v.name for v in mdp.variables]
     theirs = storm_values_by_valuation(storm_path, for_storm(prop), exact=True)
     like = next(iter(theirs))
-    return max(
-        abs(Fraction(float(values[s])) - theirs[valuation_key(names, row, like)])
-        for s, row in enumerate(mdp.state_values.tolist())
-    )
+    error: Fraction | float = Fraction(0)
+    for state, row in enumerate(mdp.state_values.tolist()):
+        expected, ours = theirs[valuation_key(names, row, like)], float(values[state])
+        if not isinstance(expected, Fraction) or np.isinf(ours):
+            error = max(error, 0.0 if np.isinf(ours) and expected == ours else np.inf)
+        else:
+            error = max(error, abs(Fraction(ours) - expected))
+    return error
 
 
 FLOATING_MODELS = 60
@@ -159,9 +166,7 @@ def test_stiff_floating_results_within_their_stated_bound_of_the_optimum(
     holds against Storm's exact optimum in every state, unless the result says it covers the
     policy's values only."""
     rng = random.Random(7000 + seed)
-    text = random_prism_model(rng, labels=2)
-    text = text.replace("0.25:", "0.999999:").replace("0.75:", "0.000001:")
-    text = text.replace("0.2:", "0.0000001:").replace("0.3:", "0.4999999:")
+    text = stiffen(random_prism_model(rng, labels=2))
     model, storm_path = load_beside_storm(tmp_path / f"stiff{seed}", text)
     mdp = model.mdp
     method = ("lp", "pi")[seed % 2]
@@ -173,3 +178,26 @@ def test_stiff_floating_results_within_their_stated_bound_of_the_optimum(
         error = error_against_storm(storm_path, text_of_prop, mdp, result.values)
         bound = solved.precision.bound
         assert bound is not None and error <= bound, (text_of_prop, method, error, bound)
+
+
+STIFF_REWARD_MODELS = 150
+
+
+@pytest.mark.parametrize("seed", range(STIFF_REWARD_MODELS))
+def test_stiff_expected_rewards_within_their_stated_bound_of_the_optimum(
+    seed: int, tmp_path: Path
+) -> None:
+    """The same for Rmax and Rmin in doubles, where zero rewards make loops the robot may
+    take for free (end components of Rmin) and stiff choices make values up to 10^20."""
+    rng = random.Random(9000 + seed)
+    text = stiffen(random_reward_model(rng))
+    model, storm_path = load_beside_storm(tmp_path / f"stiff_rewards{seed}", text)
+    target = rng.choice(['"goal"', '"l0"', '"goal" | "l0"'])
+    for text_of_prop in (f'R{{"r"}}max=? [ F {target} ]', f'R{{"r"}}min=? [ F {target} ]'):
+        result, solved = check_in_doubles(text_of_prop, model, "auto")
+        if solved.precision.kind == "policy":
+            continue
+        assert solved.precision.kind in ("verified", "exact"), solved.precision
+        error = error_against_storm(storm_path, text_of_prop, model.mdp, result.values)
+        bound = solved.precision.bound
+        assert bound is not None and error <= bound, (text_of_prop, error, bound)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from check_models import CountingMatrix, wait_or_go
 from conftest import ZERO_LOOP, run
-from generators import random_prism_model
+from generators import random_reward_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
 from ridegen.check.checker import Options, check_property
@@ -48,32 +48,11 @@ def test_qvbs_reward_references(folder: str, model: str, props: str, constants: 
     assert checked >= 1
 
 
-def reward_model(rng: random.Random) -> str:
-    """A generated model with a reward structure of state and action rewards (zeros too).
-
-    A do-nothing command keeps it free of deadlocks: at a deadlock, Storm drops the state's
-    rewards where PRISM (and ridegen) keep them, which would make C<=k and I=k differ.
-    """
-    text = random_prism_model(rng, labels=1).replace(
-        "endmodule", "  [] true -> true;\nendmodule", 1
-    )
-    items = [
-        f"  true : {rng.choice([0, 1, 2])};",
-        f"  v0>1 : {rng.choice([0, 3])};",
-        f"  [] g=0 : {rng.choice([0, 5, 0.25])};",
-    ]
-    if "[a]" in text:
-        items.append(f"  [a] true : {rng.choice([0, 1])};")
-    state_reward = f"  true : {rng.choice([0, 1, 2])};\n"  # I=k needs some state reward
-    chosen = state_reward + "\n".join(rng.sample(items, rng.randint(0, len(items))))
-    return f'{text}rewards "r"\n{chosen}\nendrewards\n'
-
-
 @pytest.mark.parametrize("seed", range(60))
 def test_generated_rewards_against_storm(seed: int, tmp_path: Path) -> None:
     rng = random.Random(7000 + seed)
     path = tmp_path / f"rewards{seed}.nm"
-    path.write_text(reward_model(rng))
+    path.write_text(random_reward_model(rng))
     model = load_model(read_source(path))
     mdp = model.mdp
     names = [v.name for v in mdp.variables]
