@@ -83,10 +83,9 @@ def format_result_value(result: PropertyResult) -> str:
 
 def precision_claim(result: PropertyResult) -> str:
     """A short claim for the Result line; the Method line says how it is known."""
-    solved = result.solved
-    if solved is None:
+    precision = result.precision
+    if precision is None:
         return "floating point"
-    precision = solved.precision
     if precision.kind in ("sound", "verified") and precision.bound is not None:
         return f"error <= {precision.bound:.1e}"
     if precision.kind == "policy" and precision.bound is not None:
@@ -99,11 +98,8 @@ def precision_claim(result: PropertyResult) -> str:
 
 
 def precision_text(result: PropertyResult) -> str:
-    if result.solved is not None:
-        return str(result.solved.precision)
-    if result.bounded is not None:
-        return f"{result.bounded.steps} steps of backward induction in floating point"
-    return "unknown precision"
+    precision = result.precision
+    return str(precision) if precision is not None else "unknown precision"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -371,6 +367,8 @@ def _text_lines(
             sizes = ", ".join(f"{k} = {v}" for k, v in precomputation(result).items())
             yield f"Precomputation: {sizes}"
             yield f"Method: {solved.method}; {solved.precision}"
+        elif result.bounded is not None:
+            yield f"Method: {result.bounded.method}; {result.bounded.precision}"
         for note in result.notes:
             yield f"Note: {note}"
         yield f"Result: {format_result_value(result)}"
@@ -556,11 +554,12 @@ def _json_property(result: PropertyResult) -> dict:
     else:
         entry["result"] = json_number(value)
     entry["precision"] = precision_text(result)
-    solved = result.solved
+    solved = result.solved if result.solved is not None else result.bounded
     if solved is not None:
         entry["method"] = solved.method
         entry["precision_kind"] = solved.precision.kind
         entry["precision_bound"] = solved.precision.bound
+    if result.solved is not None:
         entry["precomputation"] = precomputation(result)
     assert result.values is not None
     entry["values"] = [json_number(v) for v in result.values]

@@ -59,7 +59,7 @@ def test_fig3_props_match_prism_logs() -> None:
     assert results[0] == "14/25"
     assert results[1] == "0"
     assert results[2] == "14/25"
-    assert results[3] == pytest.approx(0.56, abs=1e-15)
+    assert results[3] == "14/25"  # PRISM's 0.56, exact
     assert results[4] is False and results[5] is False
 
 
@@ -316,7 +316,8 @@ def test_huge_step_bounds_answer_at_once(tmp_path: Path) -> None:
         capture_output=True, text=True, cwd=PROJECT, check=False, timeout=120,
     )  # fmt: skip
     assert fig3.returncode == 0, fig3.stderr
-    assert "Result: 0.56 (floating point)" in fig3.stdout
+    assert "Result: 0.56 (exact: 14/25)" in fig3.stdout
+    assert "no value changes after 2 steps" in fig3.stdout
     rewards = subprocess.run(
         [*command, str(model), "--prop", 'R{"r"}min=? [ C<=1000000000 ]',
          "--prop", 'R{"r"}max=? [ I=1000000000 ]'],

@@ -135,11 +135,8 @@ def test_the_report_claims_only_the_policy_values_without_a_certificate() -> Non
     from ridegen.check.iterate import Precision
     from ridegen.report import precision_claim
 
-    class Solved:
-        precision = Precision("policy", 2e-16, "...")
-
     class Result:
-        solved = Solved()
+        precision = Precision("policy", 2e-16, "...")
 
     claim = precision_claim(Result())  # type: ignore[arg-type]
     assert claim == "policy's values: error <= 2.0e-16; optimum not bounded"

@@ -28,7 +28,8 @@ from check_models import (
     wait_or_go,
 )
 
-from ridegen.check.reach import AUTO_LP_STATES, METHODS, bounded_until, until, verify_policy
+from ridegen.check.bounded import bounded_until
+from ridegen.check.reach import AUTO_LP_STATES, METHODS, until, verify_policy
 from ridegen.errors import RidegenError
 
 

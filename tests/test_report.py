@@ -400,7 +400,7 @@ def test_step_bounded_witness_is_the_first_choice_and_has_no_route() -> None:
     assert code == 0
     assert (
         "Counterexample: the policy (depending on the steps left) attaining Pmin; under it the "
-        "probability within 3 steps is 0.0 <= 0.5 in the initial state q0, so P>0.5 fails "
+        "probability within 3 steps is 0 <= 0.5 in the initial state q0, so P>0.5 fails "
         "there.\n"
     ) in out
     assert "value = minimal probability within 3 steps" in out and "Route" not in out

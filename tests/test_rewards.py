@@ -14,8 +14,9 @@ from conftest import ZERO_LOOP, run
 from generators import random_reward_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
+from ridegen.check.bounded import cumulative_reward, instantaneous_reward
 from ridegen.check.checker import Options, check_property
-from ridegen.check.rewards import cumulative_reward, instantaneous_reward, policy_reward_values
+from ridegen.check.rewards import policy_reward_values
 from ridegen.errors import SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text

@@ -1,9 +1,9 @@
 """Property -> algorithm: answer each PCTL property of a model.
 
 ``P{max,min}=? [ a U b ]`` and ``[ F b ]`` go to :func:`ridegen.check.reach.until` (the
-paper's Sec. III-C), step-bounded ones to :func:`bounded_until`. A bound ``P~p`` is decided by
-the optimum that matters on an MDP (it must hold for every policy): ``P>=p`` and ``P>p`` by
-the minimum, ``P<=p`` and ``P<p`` by the maximum.
+paper's Sec. III-C), step-bounded ones to :mod:`ridegen.check.bounded`. A bound ``P~p`` is
+decided by the optimum that matters on an MDP (it must hold for every policy): ``P>=p`` and
+``P>p`` by the minimum, ``P<=p`` and ``P<p`` by the maximum.
 """
 
 from __future__ import annotations
@@ -16,15 +16,15 @@ from fractions import Fraction
 
 import numpy as np
 
-from ridegen.check.reach import BoundedResult, ReachabilityResult, bounded_until, until
-from ridegen.check.rewards import (
-    BoundedRewardResult,
-    RewardResult,
+from ridegen.check.bounded import (
+    BoundedResult,
+    bounded_until,
     cumulative_reward,
     instantaneous_reward,
-    reachability_reward,
-    refuse_negative,
 )
+from ridegen.check.iterate import Precision
+from ridegen.check.reach import ReachabilityResult, until
+from ridegen.check.rewards import RewardResult, reachability_reward, refuse_negative
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 from ridegen.pctl import Cumulative, Instantaneous, Property, Until
@@ -54,7 +54,7 @@ class PropertyResult:
     values: np.ndarray | None = None
     exact_values: list[Fraction] | list[Fraction | float] | None = None  # float: infinite
     reach: ReachabilityResult | None = None
-    bounded: BoundedResult | BoundedRewardResult | None = None
+    bounded: BoundedResult | None = None
     reward: RewardResult | None = None
     satisfied: np.ndarray | None = None
     error: RidegenError | None = None
@@ -95,6 +95,12 @@ class PropertyResult:
     def solved(self) -> ReachabilityResult | RewardResult | None:
         return self.reach if self.reach is not None else self.reward
 
+    @property
+    def precision(self) -> Precision | None:
+        """What is claimed about the values, step-bounded or not."""
+        answered = self.solved if self.solved is not None else self.bounded
+        return answered.precision if answered is not None else None
+
 
 def check_property(prop: Property, options: Options) -> PropertyResult:
     """Answer one property; a property ridegen cannot check yields a result with an error."""
@@ -126,10 +132,9 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
     maximize = prop.direction == "max"
     if path.step_bound is not None:
         outcome.bounded = bounded_until(
-            mdp, prop.left_states, prop.right_states, path.step_bound, maximize
+            mdp, prop.left_states, prop.right_states, path.step_bound, maximize, options.exact
         )
-        outcome.values = outcome.bounded.values
-        outcome.notes.append(_steps_note(path.step_bound))
+        _take_bounded(outcome, path.step_bound)
     else:
         outcome.reach = until(
             mdp,
@@ -180,14 +185,14 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         _note_exact_values(outcome.reward.stats, outcome)
     elif isinstance(path, Cumulative):
         outcome.bounded = cumulative_reward(
-            mdp, state_rewards, action_rewards, path.step_bound, maximize
+            mdp, state_rewards, action_rewards, path.step_bound, maximize, options.exact
         )
-        outcome.values = outcome.bounded.values
-        outcome.notes.append(_steps_note(path.step_bound))
+        _take_bounded(outcome, path.step_bound)
     elif isinstance(path, Instantaneous):
-        outcome.bounded = instantaneous_reward(mdp, state_rewards, path.step, maximize)
-        outcome.values = outcome.bounded.values
-        outcome.notes.append(_steps_note(path.step))
+        outcome.bounded = instantaneous_reward(
+            mdp, state_rewards, path.step, maximize, options.exact
+        )
+        _take_bounded(outcome, path.step)
     else:
         raise RidegenError(
             f"total rewards ({prop.text}) are not supported",
@@ -195,9 +200,15 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         )
 
 
-def _steps_note(steps: int) -> str:
-    """Why a step-bounded property's policy table shows only first choices."""
-    return (
+def _take_bounded(outcome: PropertyResult, steps: int) -> None:
+    """The values of a step-bounded result, and why its policy table shows only first
+    choices (and why a model with exact probabilities got floats)."""
+    bounded = outcome.bounded
+    assert bounded is not None
+    outcome.values = bounded.values
+    outcome.exact_values = bounded.exact_values
+    _note_exact_values(bounded.stats, outcome)
+    outcome.notes.append(
         f"step-bounded: the optimal policy depends on the steps left; the first choice "
         f"with {steps} steps to go is reported"
     )
@@ -218,8 +229,8 @@ def _decide_bound(prop: Property, outcome: PropertyResult) -> None:
 
 def _note_close_call(outcome: PropertyResult, threshold: float) -> None:
     """A floating value within its precision of the bound cannot decide it reliably."""
-    solved = outcome.solved
-    bound = solved.precision.bound if solved is not None else None
+    precision = outcome.precision
+    bound = precision.bound if precision is not None else None
     value = outcome.initial_value
     if value is None:
         return

@@ -1,4 +1,4 @@
-"""The entry point for reachability: P{max,min}=? [ phi U psi ] and its step-bounded form.
+"""The entry point for reachability: P{max,min}=? [ phi U psi ] (step bounds: :mod:`bounded`).
 
 :func:`until` follows the paper's Sec. III-C as PRISM and Storm do: the precomputation splits
 the states into Qyes, Qno and Q? (Pmax: Qno = Prob0A, Qyes = Prob1E; Pmin: Qno = Prob0E,
@@ -51,9 +51,7 @@ from ridegen.mdp import MDP
 
 __all__ = [
     "METHODS",
-    "BoundedResult",
     "ReachabilityResult",
-    "bounded_until",
     "until",
     "verify_policy",
 ]
@@ -223,51 +221,3 @@ def _solve(method: str, system: MaybeSystem, maximize: bool, epsilon: float) -> 
     if method == "ii":
         return interval_iteration(system, maximize, epsilon)
     return value_iteration(system, maximize, epsilon)
-
-
-# ----------------------------------------------------------------------------------------------
-# Step-bounded until
-
-
-@dataclass
-class BoundedResult:
-    """P{max,min}=? [ phi U<=steps psi ]: values over all states and the optimal first choice.
-
-    The optimal policy for a step bound depends on the steps left; ``first_choice`` is its
-    choice with all ``steps`` still to go (global choice index; -1 at psi states, states
-    outside phi, and everywhere when steps = 0).
-    """
-
-    values: np.ndarray
-    first_choice: np.ndarray
-    steps: int
-
-
-def bounded_until(
-    mdp: MDP, phi: np.ndarray, psi: np.ndarray, steps: int, maximize: bool
-) -> BoundedResult:
-    """Backward induction over the step bound: at most ``steps`` sparse products, no
-    precomputation. A step that leaves the values unchanged has reached a fixed point, which
-    every further step repeats: a bound of 10^9 steps stops there instead of running for hours.
-    """
-    phi, psi = check_sets(mdp, phi, psi)
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
-        raise RidegenError(f"the step bound must be a non-negative integer, got {steps!r}")
-    x = psi.astype(np.float64)
-    open_states = phi & ~psi
-    first = np.full(mdp.n_states, -1, dtype=np.int64)
-    reduce = np.maximum if maximize else np.minimum
-    starts = mdp.choice_start[:-1]
-    for step in range(int(steps)):
-        q = mdp.matrix @ x
-        best = reduce.reduceat(q, starts)
-        following = np.where(psi, 1.0, np.where(open_states, best, 0.0))
-        if step == steps - 1 or np.array_equal(following, x):
-            attaining = q == best[mdp.choice_state]
-            index = np.where(attaining, np.arange(mdp.n_choices), mdp.n_choices)
-            first_attaining = np.minimum.reduceat(index, starts)
-            first[open_states] = first_attaining[open_states]
-            x = following
-            break
-        x = following
-    return BoundedResult(x, first, int(steps))

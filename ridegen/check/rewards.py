@@ -1,4 +1,4 @@
-"""Expected rewards: R{r}max=? / R{r}min=? [ F b ], [ C<=k ] and [ I=k ] on an MDP.
+"""Expected rewards: R{r}max=? / R{r}min=? [ F b ] on an MDP (C<=k and I=k: :mod:`bounded`).
 
 Reachability rewards follow PRISM's semantics: the reward accumulated until b is reached
 (state rewards of the states left, action rewards of the choices taken), infinite from a state
@@ -90,15 +90,6 @@ class RewardResult:
     method: str
     precision: Precision
     stats: dict = field(default_factory=dict)
-
-
-@dataclass
-class BoundedRewardResult:
-    """R[ C<=k ] or R[ I=k ]: values over all states and the optimal first choice."""
-
-    values: np.ndarray
-    first_choice: np.ndarray
-    steps: int
 
 
 def choice_rewards(mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray) -> np.ndarray:
@@ -360,44 +351,3 @@ def _exact(
     except exact_solver.ExactTooCostly as e:
         stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
         return None
-
-
-def cumulative_reward(
-    mdp: MDP,
-    state_rewards: np.ndarray,
-    action_rewards: np.ndarray,
-    steps: int,
-    maximize: bool,
-) -> BoundedRewardResult:
-    """R[ C<=k ]: the reward accumulated in the first k steps, by backward induction."""
-    rewards = choice_rewards(mdp, state_rewards, action_rewards)
-    return _induction(mdp, np.zeros(mdp.n_states), rewards, steps, maximize)
-
-
-def instantaneous_reward(
-    mdp: MDP, state_rewards: np.ndarray, steps: int, maximize: bool
-) -> BoundedRewardResult:
-    """R[ I=k ]: the state reward expected at step k, by backward induction."""
-    refuse_negative(mdp, state_rewards, np.zeros(mdp.n_choices))
-    return _induction(mdp, state_rewards.astype(np.float64), np.zeros(mdp.n_choices), steps,
-                      maximize)  # fmt: skip
-
-
-def _induction(
-    mdp: MDP, x: np.ndarray, rewards: np.ndarray, steps: int, maximize: bool
-) -> BoundedRewardResult:
-    """At most ``steps`` steps: one that leaves the values unchanged has reached a fixed point,
-    which every further step repeats (a bound of 10^9 steps stops there)."""
-    reduce = np.maximum if maximize else np.minimum
-    starts = mdp.choice_start[:-1]
-    first = np.full(mdp.n_states, -1, dtype=np.int64)
-    for step in range(steps):
-        q = rewards + mdp.matrix @ x
-        best = reduce.reduceat(q, starts)
-        if step == steps - 1 or np.array_equal(best, x):
-            index = np.where(q == best[mdp.choice_state], np.arange(mdp.n_choices), mdp.n_choices)
-            first = np.minimum.reduceat(index, starts).astype(np.int64)
-            x = best
-            break
-        x = best
-    return BoundedRewardResult(x, first, steps)

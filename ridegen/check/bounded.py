@@ -1,0 +1,332 @@
+"""Step-bounded properties by backward induction: P[ phi U<=k psi ], R[ C<=k ], R[ I=k ].
+
+All three are one recursion over the steps left: ``x_0`` is given (psi's indicator; no reward;
+the state rewards), and ``x_{i+1} = opt_a (c_a + P_a x_i)`` at the states that step (phi and
+not psi; everywhere), while the others keep ``x_0``; ``c_a`` is the choice's reward (0 for
+probabilities). The optimal policy depends on the steps left, so the result gives the first
+choice, with all k steps to go. A step that leaves the values unchanged has reached a fixed
+point, which every further step repeats: a bound of 10^9 steps stops there.
+
+Where the model's probabilities are exact (and rewards short decimals), small models get exact
+values, as unbounded properties do: the recursion runs on integers, ``x_i = N_i / (R L^i)``
+with L the least common multiple of the probabilities' denominators and R that of the
+rewards', so each step is integer products and sums, and exact ties choose the first choice.
+Its cost grows with the square of the steps (the numerators gain log2 L bits a step), so the
+default gives up at the exact solver's budget and keeps the floats.
+
+In floating point, the error is bounded as the recursion runs. Min and max do not expand
+distances, and an exact distribution keeps at most its mass among the stepping states (at most
+1; the other states' values are exact), so the distance from the exact values is at most that
+mass times the last step's distance plus the step's own rounding: the sum of a row of w terms
+is off by (w + 1) u of its size, and the doubles' distance from the model's numbers adds their
+relative error times the row's size (values and rewards are non-negative, so a row's size is
+its value). A fixed point repeats its last step's rounding for every step left; where every
+choice leaves the stepping states with some probability (until), those errors fade.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from ridegen.check import exact as exact_solver
+from ridegen.check.graph import check_sets
+from ridegen.check.iterate import Precision
+from ridegen.check.policy import ROUNDING, model_data_error
+from ridegen.check.rewards import choice_rewards, decimal_rewards, refuse_negative
+from ridegen.errors import RidegenError
+from ridegen.mdp import MDP
+
+REWARD_ERROR = 3 * ROUNDING
+"""How far a reward's double may lie from the model's number (a state's and an action's
+reward added), relative to it."""
+
+
+@dataclass
+class BoundedResult:
+    """A step-bounded property: values over all states and the optimal first choice.
+
+    ``first_choice`` is the optimal choice with all ``steps`` to go (global choice index; -1
+    where no choice is taken: psi states and states outside phi for until, and everywhere when
+    steps = 0). ``exact_values`` are Fractions where the recursion ran exactly.
+    """
+
+    values: np.ndarray
+    first_choice: np.ndarray
+    steps: int
+    precision: Precision
+    exact_values: list[Fraction] | None = None
+    method: str = "induction"
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Induction:
+    """The recursion of the module docstring: ``start`` is x_0, ``constants`` c per choice,
+    ``stepping`` the states that step; ``start_error`` and ``constant_error`` how far the
+    doubles of x_0 and c may lie from the model's numbers, relative to them."""
+
+    mdp: MDP
+    start: np.ndarray
+    constants: np.ndarray
+    stepping: np.ndarray
+    steps: int
+    maximize: bool
+    start_error: float = 0.0
+    constant_error: float = 0.0
+
+
+def bounded_until(
+    mdp: MDP,
+    phi: np.ndarray,
+    psi: np.ndarray,
+    steps: int,
+    maximize: bool,
+    exact: bool | None = None,
+) -> BoundedResult:
+    """P{max,min}=? [ phi U<=steps psi ]. ``exact`` as for :func:`ridegen.check.reach.until`:
+    None tries exact values on small models with exact probabilities, True insists, False
+    keeps to floats."""
+    phi, psi = check_sets(mdp, phi, psi)
+    _check_steps(steps)
+    induction = Induction(
+        mdp, psi.astype(np.float64), np.zeros(mdp.n_choices), phi & ~psi, int(steps), maximize
+    )
+    exact_start = [Fraction(int(v)) for v in psi.tolist()]
+    return _solve(induction, exact, exact_start, [Fraction(0)] * mdp.n_choices)
+
+
+def cumulative_reward(
+    mdp: MDP,
+    state_rewards: np.ndarray,
+    action_rewards: np.ndarray,
+    steps: int,
+    maximize: bool,
+    exact: bool | None = None,
+) -> BoundedResult:
+    """R[ C<=k ]: the reward accumulated in the first k steps."""
+    _check_steps(steps)
+    rewards = choice_rewards(mdp, state_rewards, action_rewards)
+    everywhere = np.ones(mdp.n_states, dtype=bool)
+    induction = Induction(
+        mdp, np.zeros(mdp.n_states), rewards, everywhere, int(steps), maximize,
+        constant_error=REWARD_ERROR,
+    )  # fmt: skip
+    constants = _decimals(rewards) if exact is not False else None
+    return _solve(induction, exact, [Fraction(0)] * mdp.n_states, constants)
+
+
+def instantaneous_reward(
+    mdp: MDP, state_rewards: np.ndarray, steps: int, maximize: bool, exact: bool | None = None
+) -> BoundedResult:
+    """R[ I=k ]: the state reward expected at step k."""
+    _check_steps(steps)
+    refuse_negative(mdp, state_rewards, np.zeros(mdp.n_choices))
+    start = state_rewards.astype(np.float64)
+    everywhere = np.ones(mdp.n_states, dtype=bool)
+    induction = Induction(
+        mdp, start, np.zeros(mdp.n_choices), everywhere, int(steps), maximize,
+        start_error=REWARD_ERROR,
+    )  # fmt: skip
+    exact_start = _decimals(start) if exact is not False else None
+    return _solve(induction, exact, exact_start, [Fraction(0)] * mdp.n_choices)
+
+
+def _check_steps(steps: int) -> None:
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+        raise RidegenError(f"the step bound must be a non-negative integer, got {steps!r}")
+
+
+def _decimals(values: np.ndarray) -> list[Fraction] | None:
+    """``values`` as the short decimals they print as, or None if one is not."""
+    return decimal_rewards(values) if values.size else []
+
+
+def _solve(
+    induction: Induction,
+    exact: bool | None,
+    exact_start: list[Fraction] | None,
+    exact_constants: list[Fraction] | None,
+) -> BoundedResult:
+    mdp = induction.mdp
+    result = floating_induction(induction)
+    if exact is False:
+        return result
+    if exact:
+        exact_solver.require_exact_probabilities(mdp)
+        if exact_start is None or exact_constants is None:
+            raise RidegenError(
+                "exact values need rewards that are decimals of at most six places",
+                hint="drop --exact to compute in floating point",
+            )
+    elif mdp.exact is None:
+        return result
+    elif exact_start is None or exact_constants is None:
+        result.stats["exact_skipped"] = "a reward is not a short decimal"
+        return result
+    elif mdp.n_states > exact_solver.AUTO_EXACT_STATES:
+        result.stats["exact_skipped"] = (
+            f"{mdp.n_states} states, more than the {exact_solver.AUTO_EXACT_STATES} the "
+            "default tries exactly (--exact computes them anyway)"
+        )
+        return result
+    budget = exact_solver.Budget(None if exact else exact_solver.AUTO_EXACT_BUDGET)
+    try:
+        exact_result = exact_induction(induction, exact_start, exact_constants, budget)
+    except exact_solver.ExactTooCostly as e:
+        result.stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
+        return result
+    return exact_result
+
+
+def _first_attaining(mdp: MDP, attaining: np.ndarray, stepping: np.ndarray) -> np.ndarray:
+    """Per state that steps, its first choice with ``attaining`` set; -1 elsewhere."""
+    first = np.full(mdp.n_states, -1, dtype=np.int64)
+    if mdp.n_choices == 0:
+        return first
+    index = np.where(attaining, np.arange(mdp.n_choices), mdp.n_choices)
+    first_attaining = np.minimum.reduceat(index, mdp.choice_start[:-1])
+    first[stepping] = first_attaining[stepping]
+    return first
+
+
+def floating_induction(induction: Induction) -> BoundedResult:
+    """The recursion in doubles, with the error bound of the module docstring."""
+    mdp, steps, stepping = induction.mdp, induction.steps, induction.stepping
+    reduce = np.maximum if induction.maximize else np.minimum
+    starts = mdp.choice_start[:-1]
+    constants = induction.constants
+    data = model_data_error(mdp, np.arange(mdp.n_choices))
+    # per choice: the rounding of its sum, and the doubles' distance from the model's numbers
+    terms = np.diff(mdp.transition_start) + (constants != 0)
+    summing = (terms + 1) * ROUNDING
+    stepping_choice = stepping[mdp.choice_state]
+    kept = _kept_mass(mdp, stepping, stepping_choice, data.matrix)
+    x = induction.start.copy()
+    error = induction.start_error * float(np.max(np.abs(x), initial=0.0))
+    first = np.full(mdp.n_states, -1, dtype=np.int64)
+    fixed_after: int | None = None
+    for step in range(steps):
+        q = constants + mdp.matrix @ x
+        best = reduce.reduceat(q, starts)
+        following = np.where(stepping, best, induction.start)
+        moved = q - constants
+        rounding = summing * q + data.matrix * moved + induction.constant_error * constants
+        step_error = float(np.max(rounding[stepping_choice], initial=0.0)) * (1 + 8 * ROUNDING)
+        last = step == steps - 1 or np.array_equal(following, x)
+        if last:  # this step and every one after it repeat this rounding
+            error = _after(error, step_error, kept, steps - step)
+            first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
+            if step < steps - 1:
+                fixed_after = step
+            x = following
+            break
+        error = kept * error + step_error
+        x = following
+    statement = f"backward induction, {steps} steps in floating point{_fixed(fixed_after)}"
+    statement += (
+        f"; error <= {error:.1e} (each step's rounding and the doubles' distance from the "
+        "model's numbers, added up over the steps)"
+    )
+    precision = Precision("sound", error, statement)
+    stats = {"steps": steps, "fixed_after": fixed_after}
+    return BoundedResult(x, first, steps, precision, stats=stats)
+
+
+def _kept_mass(
+    mdp: MDP, stepping: np.ndarray, stepping_choice: np.ndarray, data_error: float
+) -> float:
+    """The most probability any choice of a stepping state keeps among the stepping states,
+    in the model's exact numbers: the factor by which an error there can carry over to the
+    next step (the other states' values are exact). Below 1 the error stays bounded."""
+    if not stepping_choice.any():
+        return 0.0
+    staying = np.where(stepping[mdp.transition_target], mdp.transition_probability, 0.0)
+    inside = np.add.reduceat(np.append(staying, 0.0), mdp.transition_start[:-1])
+    most = float(inside[stepping_choice].max()) * (1 + data_error) * (1 + 8 * ROUNDING)
+    return min(most, 1.0)
+
+
+def _after(error: float, step_error: float, kept: float, steps: int) -> float:
+    """The error after ``steps`` more steps, each adding ``step_error`` to ``kept`` times the
+    one before."""
+    if kept >= 1.0:
+        return error + steps * step_error
+    carried = kept**steps
+    return carried * error + step_error * (1.0 - carried) / (1.0 - kept) * (1 + 8 * ROUNDING)
+
+
+def exact_induction(
+    induction: Induction,
+    start: list[Fraction],
+    constants: list[Fraction],
+    budget: exact_solver.Budget,
+) -> BoundedResult:
+    """The recursion on integers (module docstring), charging ``budget`` for its work."""
+    mdp, steps, stepping = induction.mdp, induction.steps, induction.stepping
+    exact = mdp.exact
+    assert exact is not None
+    denominators = {int(d) for d in np.unique(exact.denominator).tolist()}
+    scale = math.lcm(*denominators) if denominators else 1  # L
+    unit = math.lcm(*(v.denominator for v in [*start, *constants]))  # R
+    weights = np.array(
+        [int(n) * (scale // int(d)) for n, d in zip(exact.numerator.tolist(),
+                                                     exact.denominator.tolist(), strict=True)],
+        dtype=object,
+    )  # fmt: skip
+    numerators = np.array([v.numerator * (unit // v.denominator) for v in start], dtype=object)
+    gamma = np.array([v.numerator * (unit // v.denominator) for v in constants], dtype=object)
+    fixed = numerators.copy()  # the states that do not step keep x_0: N_0 L^i
+    reduce = np.maximum if induction.maximize else np.minimum
+    starts = mdp.choice_start[:-1]
+    targets = mdp.transition_target
+    transitions_of = mdp.transition_start[:-1]
+    n = numerators
+    power = 1  # L^i
+    first = np.full(mdp.n_states, -1, dtype=np.int64)
+    fixed_after: int | None = None
+    budget.activity = f"{steps} steps of exact backward induction"
+    for step in range(steps):
+        bits = max(int(v).bit_length() for v in n.tolist()) if n.size else 0
+        budget.charge_entries(len(targets), bits + scale.bit_length())
+        power *= scale
+        products = weights * n[targets]
+        sums = _reduce_rows(products, transitions_of, len(weights))
+        q = gamma * power + sums
+        best = reduce.reduceat(q, starts) if mdp.n_choices else q[:0]
+        following = np.where(stepping, best, fixed * power)
+        last = step == steps - 1 or bool(np.all(following == n * scale))
+        if last:
+            first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
+            if step < steps - 1:
+                fixed_after = step
+            n = following
+            break
+        n = following
+    values = [Fraction(int(v), unit * power) for v in n.tolist()]
+    statement = f"exact: rational arithmetic, {steps} steps of backward induction"
+    precision = Precision("exact", 0.0, statement + _fixed(fixed_after))
+    floats = np.array([float(v) for v in values])
+    stats = {"steps": steps, "fixed_after": fixed_after}
+    return BoundedResult(floats, first, steps, precision, values, "induction", stats)
+
+
+def _fixed(fixed_after: int | None) -> str:
+    if fixed_after is None:
+        return ""
+    step = "step" if fixed_after == 1 else "steps"
+    return f" (no value changes after {fixed_after} {step})"
+
+
+def _reduce_rows(products: np.ndarray, row_start: np.ndarray, n_rows: int) -> np.ndarray:
+    """Per choice, the sum of its transitions' products (Python integers; 0 for none)."""
+    if n_rows == 0:
+        return products[:0]
+    padded = np.append(products, 0)
+    sums = np.add.reduceat(padded, row_start)
+    empty = row_start == np.append(row_start[1:], len(products))
+    sums[empty] = 0
+    return sums
