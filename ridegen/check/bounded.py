@@ -59,7 +59,7 @@ class BoundedResult:
     steps: int
     precision: Precision
     exact_values: list[Fraction] | None = None
-    method: str = "induction"
+    method: str = "backward induction"
     stats: dict = field(default_factory=dict)
 
 
@@ -115,7 +115,7 @@ def cumulative_reward(
         mdp, np.zeros(mdp.n_states), rewards, everywhere, int(steps), maximize,
         constant_error=REWARD_ERROR,
     )  # fmt: skip
-    constants = _decimals(rewards) if exact is not False else None
+    constants = decimal_rewards(rewards) if exact is not False else None
     return _solve(induction, exact, [Fraction(0)] * mdp.n_states, constants)
 
 
@@ -131,18 +131,13 @@ def instantaneous_reward(
         mdp, start, np.zeros(mdp.n_choices), everywhere, int(steps), maximize,
         start_error=REWARD_ERROR,
     )  # fmt: skip
-    exact_start = _decimals(start) if exact is not False else None
+    exact_start = decimal_rewards(start) if exact is not False else None
     return _solve(induction, exact, exact_start, [Fraction(0)] * mdp.n_choices)
 
 
 def _check_steps(steps: int) -> None:
     if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
         raise RidegenError(f"the step bound must be a non-negative integer, got {steps!r}")
-
-
-def _decimals(values: np.ndarray) -> list[Fraction] | None:
-    """``values`` as the short decimals they print as, or None if one is not."""
-    return decimal_rewards(values) if values.size else []
 
 
 def _solve(
@@ -175,11 +170,11 @@ def _solve(
         return result
     budget = exact_solver.Budget(None if exact else exact_solver.AUTO_EXACT_BUDGET)
     try:
-        exact_result = exact_induction(induction, exact_start, exact_constants, budget)
+        progress = exact_solver.Progress(bool(exact))
+        return exact_induction(induction, exact_start, exact_constants, budget, progress)
     except exact_solver.ExactTooCostly as e:
         result.stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
         return result
-    return exact_result
 
 
 def _first_attaining(mdp: MDP, attaining: np.ndarray, stepping: np.ndarray) -> np.ndarray:
@@ -226,7 +221,7 @@ def floating_induction(induction: Induction) -> BoundedResult:
             break
         error = kept * error + step_error
         x = following
-    statement = f"backward induction, {steps} steps in floating point{_fixed(fixed_after)}"
+    statement = f"{steps} steps in floating point{_fixed(fixed_after)}"
     statement += (
         f"; error <= {error:.1e} (each step's rounding and the doubles' distance from the "
         "model's numbers, added up over the steps)"
@@ -264,8 +259,10 @@ def exact_induction(
     start: list[Fraction],
     constants: list[Fraction],
     budget: exact_solver.Budget,
+    progress: exact_solver.Progress | None = None,
 ) -> BoundedResult:
-    """The recursion on integers (module docstring), charging ``budget`` for its work."""
+    """The recursion on integers (module docstring), charging ``budget`` for its work and
+    telling ``progress`` how far it is."""
     mdp, steps, stepping = induction.mdp, induction.steps, induction.stepping
     exact = mdp.exact
     assert exact is not None
@@ -292,6 +289,8 @@ def exact_induction(
     for step in range(steps):
         bits = max(int(v).bit_length() for v in n.tolist()) if n.size else 0
         budget.charge_entries(len(targets), bits + scale.bit_length())
+        if progress is not None:
+            progress.report(f"step {step + 1} of {steps} (numerators of {bits} bits)")
         power *= scale
         products = weights * n[targets]
         sums = _reduce_rows(products, transitions_of, len(weights))
@@ -307,16 +306,18 @@ def exact_induction(
             break
         n = following
     values = [Fraction(int(v), unit * power) for v in n.tolist()]
-    statement = f"exact: rational arithmetic, {steps} steps of backward induction"
+    statement = f"exact: rational arithmetic over {steps} steps"
     precision = Precision("exact", 0.0, statement + _fixed(fixed_after))
     floats = np.array([float(v) for v in values])
     stats = {"steps": steps, "fixed_after": fixed_after}
-    return BoundedResult(floats, first, steps, precision, values, "induction", stats)
+    return BoundedResult(floats, first, steps, precision, values, stats=stats)
 
 
 def _fixed(fixed_after: int | None) -> str:
     if fixed_after is None:
         return ""
+    if fixed_after == 0:
+        return " (no step changes a value)"
     step = "step" if fixed_after == 1 else "steps"
     return f" (no value changes after {fixed_after} {step})"
 
