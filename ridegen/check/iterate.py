@@ -397,13 +397,10 @@ def policy_iteration(
     previous: np.ndarray | None = None
     solved_rows: np.ndarray | None = None
     optimality: Optimality | None = None
-    seen: set[bytes] = set()
-    sure_only = False
+    cycles = CycleGuard()
     while True:
         iterations += 1
-        key = hashlib.blake2b(rows.tobytes(), digest_size=16).digest()
-        sure_only = sure_only or key in seen
-        seen.add(key)
+        sure_only = cycles.visit(rows)
         matrix, rhs = system.chain(rows)
         changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
@@ -428,16 +425,13 @@ def policy_iteration(
             if iterations >= max_iterations:
                 break
             if sure_only or not improve.any():
-                # gains below the tolerance that add up, or a policy seen before (the solves'
-                # errors beyond the gains): only sure gains are taken, as classic switches
-                optimality = certify_optimality(
-                    system, x, rows, maximize, error_bound, solver, max_solves=iterations + 2
+                optimality, switched = sure_gains(
+                    system, x, q, rows, maximize, error_bound, solver, iterations
                 )
-                if not optimality.improving.any():
+                if switched is None:
                     improve[:] = False
                     break
-                rows = sure_switch(system, rows, q, optimality.improving, maximize)
-                previous = None
+                rows, previous = switched, None
                 continue
         if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):
             look_ahead = False
@@ -460,6 +454,46 @@ def policy_iteration(
         precision = optimality_precision(statement, error_bound, optimality)
         stats.update(optimality_gain=optimality.gain, optimality_steps=optimality.steps)
     return Solution(x, rows, "pi", converged, precision, stats)
+
+
+class CycleGuard:
+    """The policies a policy iteration has solved (a 16-byte hash each). One seen again means
+    the solves' errors exceed the gains; from then on only sure gains are taken (classic
+    switches to choices better in the model's exact numbers), which cannot cycle."""
+
+    def __init__(self) -> None:
+        self.seen: set[bytes] = set()
+        self.sure_only = False
+
+    def visit(self, rows: np.ndarray) -> bool:
+        """Record ``rows``; whether only sure gains may be taken from now on."""
+        key = hashlib.blake2b(rows.tobytes(), digest_size=16).digest()
+        self.sure_only = self.sure_only or key in self.seen
+        self.seen.add(key)
+        return self.sure_only
+
+
+def sure_gains(
+    system: MaybeSystem,
+    x: np.ndarray,
+    q: np.ndarray,
+    rows: np.ndarray,
+    maximize: bool,
+    values_error: float,
+    solver: ChainSolver,
+    rounds: int,
+    rewards: bool = False,
+) -> tuple[Optimality, np.ndarray | None]:
+    """The last word of a policy iteration whose gains are below its tolerance (they may add
+    up) or that has met a policy again: the certificate of optimality for ``rows`` and its
+    refined values ``x``, and the policy switched to the sure gains, if there are any (None
+    otherwise). The certificate may solve as many chains as the iteration did, plus two."""
+    optimality = certify_optimality(
+        system, x, rows, maximize, values_error, solver, rounds + 2, rewards=rewards
+    )
+    if not optimality.improving.any():
+        return optimality, None
+    return optimality, sure_switch(system, rows, q, optimality.improving, maximize)
 
 
 def sure_switch(

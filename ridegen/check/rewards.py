@@ -34,7 +34,6 @@ iteration as in :mod:`ridegen.check.exact`.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
@@ -44,12 +43,13 @@ import numpy as np
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob0e, prob1a, prob1e
 from ridegen.check.iterate import (
+    CycleGuard,
     Precision,
     optimality_precision,
     policy_iteration_statement,
-    sure_switch,
+    sure_gains,
 )
-from ridegen.check.optimality import Optimality, certify_optimality
+from ridegen.check.optimality import Optimality
 from ridegen.check.policy import (
     ROUNDING,
     ChainSolver,
@@ -182,13 +182,10 @@ def reachability_reward(
     solved_rows: np.ndarray | None = None
     singular = False
     optimality: Optimality | None = None
-    seen: set[bytes] = set()
-    sure_only = False
+    cycles = CycleGuard()
     while True:
         rounds += 1
-        key = hashlib.blake2b(rows.tobytes(), digest_size=16).digest()
-        sure_only = sure_only or key in seen
-        seen.add(key)
+        sure_only = cycles.visit(rows)
         matrix, rhs = system.chain(rows)
         changed = None if solved_rows is None else rows != solved_rows
         solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
@@ -215,15 +212,13 @@ def reachability_reward(
             if rounds >= MAX_ROUNDS:
                 break
             if sure_only or not improve.any():
-                # gains below the tolerance that add up, or a policy seen before (the solves'
-                # errors beyond the gains): only sure gains are taken, as classic switches
-                optimality = certify_optimality(
-                    system, x, rows, maximize, error_bound, solver, rounds + 2, rewards=True
+                optimality, switched = sure_gains(
+                    system, x, q, rows, maximize, error_bound, solver, rounds, rewards=True
                 )
-                if not optimality.improving.any():
+                if switched is None:
                     improve[:] = False
                     break
-                rows = sure_switch(system, rows, q, optimality.improving, maximize)
+                rows = switched
                 continue
         attaining = q == best[system.row_state]
         better = system.first_row(attaining & improve[system.row_state])
