@@ -109,9 +109,13 @@ def test_ties_weigh_the_longest_competing_route() -> None:
     assert result.precision.kind == "verified"
 
 
-def test_without_the_solves_it_needs_the_certificate_says_so() -> None:
-    """Capped below the one further solve the tie needs, the bound covers the policy's values
-    only: the kind says so, and the report's claim too."""
+def test_without_the_solves_it_needs_value_iteration_bounds_the_optimum() -> None:
+    """Capped below the one further solve the tie needs, the steps are not found: Pmax falls
+    back to value iteration from 1 (three sweeps reach 1/2 here, then rounding); Rmax, which
+    has no start above the optimum, covers the policy's values only, and the kind and report
+    say so."""
+    from dataclasses import replace
+
     from ridegen.check.iterate import optimality_precision
 
     mdp, goal = tied_routes()
@@ -122,13 +126,26 @@ def test_without_the_solves_it_needs_the_certificate_says_so() -> None:
     solver = ChainSolver(matrix, prefer_lu=True)
     x, _ = solver.solve(rhs)
     x, error = solver.certify(x, rhs)
-    certificate = certify_optimality(system, x, rows, True, error, solver, max_solves=0)
+    iterated = certify_optimality(system, x, rows, True, error, solver, max_solves=0)
+    assert "further solves" in iterated.reason and iterated.sweeps > 0
+    assert 0.0 <= iterated.bound < 1e-14  # the rounding of a few sweeps
+    precision = optimality_precision("policy iteration", error, iterated)
+    assert precision.kind == "verified" and "sweeps of value iteration" in precision.statement
+    assert "the expected steps are not bounded" in precision.statement
+    found = certify_optimality(system, x, rows, True, error, solver, max_solves=1)
+    assert found.bound < 1e-15 and found.steps == pytest.approx(3.0, rel=1e-9)
+    # Rmax where a costs 1 and b nothing, then 1 a step: the same tie, and no value iteration
+    # to fall back on
+    steps = replace(system, to_yes=np.array([1.0, 0.0, 1.0, 1.0]))
+    matrix, rhs = steps.chain(rows)
+    solver = ChainSolver(matrix, prefer_lu=True)
+    x, _ = solver.solve(rhs)
+    x, error = solver.certify(x, rhs)
+    certificate = certify_optimality(steps, x, rows, True, error, solver, 0, rewards=True)
     assert certificate.bound == np.inf and "further solves" in certificate.reason
     precision = optimality_precision("policy iteration", error, certificate)
     assert precision.kind == "policy" and precision.bound == error
     assert "not bounded" in precision.statement
-    found = certify_optimality(system, x, rows, True, error, solver, max_solves=1)
-    assert found.bound < 1e-15 and found.steps == pytest.approx(3.0, rel=1e-9)
 
 
 def test_the_report_claims_only_the_policy_values_without_a_certificate() -> None:
@@ -189,3 +206,28 @@ def test_a_reward_gain_counts_against_its_own_state_value() -> None:
     result = reachability_reward(mdp, np.zeros(3), action_rewards, target, False, exact=False)
     assert mdp.actions[mdp.choice_action[result.policy[0]]] == "alt"
     assert result.values[0] == 10.0 - 1e-5
+
+
+def test_pmin_on_a_road_map_is_bounded_by_value_iteration_from_below() -> None:
+    """Pmin on road maps: tied choices dawdle for 10^5 steps, so the expected steps cost more
+    solves than policy iteration took (from 2,176 states on: before, the result said
+    "optimum not bounded"); value iteration from 0 bounds the optimum from below instead (the
+    values span 10^-40 to 1: far from the destination they are tiny, near it they converge
+    quickly). The bound holds in every state against the exact values (rational policy
+    iteration, checked against Storm's in test_exact_lifting)."""
+    from ridegen.environment import format_road_map, parse_environment
+    from ridegen.errors import SourceText
+    from ridegen.regions import build_mdp
+    from ridegen.synthetic import grid_road_map, synthetic_road_map
+
+    text = format_road_map(synthetic_road_map(grid_road_map(16, 17)), "grid")
+    mdp = build_mdp(parse_environment(SourceText(text, "grid.yaml")))
+    phi, psi = mdp.labels["is_S"], mdp.labels["is_D"]
+    result = until(mdp, phi, psi, False, "pi", exact=False)
+    precision = result.precision
+    assert precision.kind == "verified" and "sweeps of value iteration" in precision.statement
+    assert precision.bound is not None and precision.bound < 1e-13
+    exact = until(mdp, phi, psi, False, exact=True).exact_values
+    assert exact is not None
+    for state, value in enumerate(exact):
+        assert abs(Fraction(result.values[state]) - value) <= precision.bound

@@ -452,7 +452,11 @@ def policy_iteration(
         precision = Precision("none", error_bound, statement)
     else:
         precision = optimality_precision(statement, error_bound, optimality)
-        stats.update(optimality_gain=optimality.gain, optimality_steps=optimality.steps)
+        stats.update(
+            optimality_gain=optimality.gain,
+            optimality_steps=optimality.steps,
+            optimality_sweeps=optimality.sweeps,
+        )
     return Solution(x, rows, "pi", converged, precision, stats)
 
 
@@ -511,6 +515,15 @@ def sure_switch(
 def optimality_precision(statement: str, error_bound: float, optimality: Optimality) -> Precision:
     """``verified`` with a bound on the distance to the optimum, or ``policy`` (the bound holds
     for the policy's values only) where no certificate was found."""
+    if np.isfinite(optimality.bound) and optimality.sweeps:
+        statement += (
+            f"; within {optimality.bound:.1e} of the optimum (by {optimality.sweeps} sweeps of "
+            "value iteration bounding it, rounded safely"
+        )
+        if optimality.reason:
+            statement += f"; the expected steps are not bounded: {optimality.reason}"
+        statement += ")"
+        return Precision("verified", max(error_bound, optimality.bound), statement)
     if np.isfinite(optimality.bound):
         statement += (
             f"; within {optimality.bound:.1e} of the optimum (no choice gains more than "

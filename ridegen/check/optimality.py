@@ -24,6 +24,11 @@ inequality is taken in, and W becomes the largest expected steps over the rows t
 (policy iteration for the maximum), until every row passes. Bad choices that dawdle (a road
 left with probability 1e-9) then do not inflate the bound of a policy that never takes them;
 on road maps the policy's own steps usually suffice, at the cost of one more solve.
+
+Value iteration bounds the optimum too, from below for minima (from 0) and from above for
+Pmax (from 1, on the quotient), each sweep rounded towards safety: the iterate minus (or
+less) the values bounds the distance. For minima it is tried first, being cheap where ties
+make W expensive (Pmin on road maps); for Pmax it is the fallback where W is not found.
 """
 
 from __future__ import annotations
@@ -49,6 +54,13 @@ from ridegen.check.policy import (
 STEPS_SLACK = 0.5
 """The steps are accepted once every competitive row has ``W_s - P_a W`` at least this."""
 
+SWEEPS_PER_SOLVE = 100
+"""Sweeps of value iteration the fallback bound may take for each chain solve the steps
+could: a sweep costs about a hundredth of an LU on road maps."""
+
+SWEEPS_PER_CHECK = 25
+"""Sweeps between two looks at the iterated bound."""
+
 ADMISSION_ROUNDS = 20
 """Times rows may be taken into the steps before the certificate gives up."""
 
@@ -58,7 +70,9 @@ class Optimality:
     """How far the optimum may lie beyond ``values`` (above for max, below for min).
 
     ``bound`` is that distance over all maybe states (inf when no certificate was found:
-    ``reason`` says why); ``gain`` is c, ``steps`` the largest W. ``improving`` marks the rows
+    ``reason`` says why); ``gain`` is c, ``steps`` the largest W; where W was not found and
+    value iteration bounded the optimum instead (:func:`_iterated_bound`), ``sweeps`` says how
+    many sweeps it took and ``reason`` why W was not found. ``improving`` marks the rows
     that beat their state's values by more than their rounding and ``values_error`` (the
     distance of the values from the policy's exact ones): switching to them is a sure gain.
     """
@@ -68,6 +82,7 @@ class Optimality:
     steps: float
     improving: np.ndarray
     reason: str = ""
+    sweeps: int = 0
 
 
 def _data_error(system: MaybeSystem) -> DataError:
@@ -132,7 +147,8 @@ def certify_optimality(
 
     ``solver`` holds ``rows``' chain (its steps are the first W where Q? has no end component);
     ``max_solves`` caps the further chains solved for W (policy iteration passes its own rounds:
-    the certificate may at most double the work);
+    the certificate may at most double the work), and a hundred times it the sweeps of value
+    iteration;
     where it has certified the values, the certificate starts from them in extended precision
     (the doubles' own rounding, up to 1e-16 a state, would be a gain of that size a step), and
     the bound adds their rounding to doubles. Where some rows surely improve (``improving``:
@@ -180,12 +196,68 @@ def certify_optimality(
     if work is not system:  # how far the states' values lie from their component's
         spread = float(np.max(np.abs(v[state_of] - values), initial=0.0))
     c = max(float(np.max(gain + rounding, initial=0.0)), 0.0)
+
+    def iterated() -> Optimality:
+        sweeps = SWEEPS_PER_SOLVE * max(max_solves, 1)
+        bound, taken = _iterated_bound(work, state_of, values, maximize, sweeps)
+        return Optimality(bound + final, c, np.inf, improving, "", taken)
+
+    # minima: value iteration from 0 first (on road maps a tenth of one solve, and as tight
+    # as the values' own error); Pmax: the steps first (usually the policy's own)
+    below = None if maximize else iterated()
+    if below is not None and below.bound <= values_error:
+        return below
     steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves)
     if isinstance(steps, str):
-        return Optimality(np.inf, c, np.inf, improving, steps)
+        if rewards and maximize:  # Rmax: no start above the optimum to iterate from
+            return Optimality(np.inf, c, np.inf, improving, steps)
+        return replace(below if below is not None else iterated(), reason=steps)
     most = float(steps.max(initial=0.0))
     bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
+    if below is not None and below.bound < bound:
+        return below
     return Optimality(bound, c, most, improving)
+
+
+def _iterated_bound(
+    system: MaybeSystem,
+    state_of: np.ndarray,
+    values: np.ndarray,
+    maximize: bool,
+    max_sweeps: int,
+) -> tuple[float, int]:
+    """How far the optimum may lie beyond ``values`` by value iteration, and the sweeps taken.
+
+    For minima, iteration from 0 stays below the optimum (``T^k 0 <= T^k opt = opt``); for
+    Pmax, from 1 above it, on a system without end components. Each row is rounded towards
+    safety by its own rounding and the doubles' distance from the model's numbers (values and
+    constants are non-negative, so relative to the row's value), so the bound holds in the
+    model's exact numbers. Where the expected steps cannot be had (ties everywhere: Pmin on
+    the road maps, whose values span 10^-89 to 1), a hundred sweeps bring it to 1e-16, since
+    values far from the target are tiny and those near it converge quickly. The sweeps stop
+    when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them.
+    """
+    error = _data_error(system)
+    width = np.diff(system.matrix.indptr) + 1
+    slack = ((width + 3) * ROUNDING + max(error.matrix, error.constant)) * (1.0 + 4.0 * ROUNDING)
+    factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
+    v = values.astype(np.float64)
+    x = np.full(system.n_states, 1.0 if maximize else 0.0)
+    sign = 1.0 if maximize else -1.0
+    bound = np.inf
+    sweeps = 0
+    while sweeps < max_sweeps:
+        for _ in range(min(SWEEPS_PER_CHECK, max_sweeps - sweeps)):
+            q = system.q(x) * factor
+            best = system.best(q, maximize)
+            x = np.minimum(best, 1.0) if maximize else np.maximum(best, 0.0)
+            sweeps += 1
+        gap = float(np.max(sign * (x[state_of] - v), initial=0.0))
+        gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(np.abs(v), initial=0.0))
+        if gap > bound / 2:
+            return min(gap, bound), sweeps
+        bound = gap
+    return bound, sweeps
 
 
 def _proper_start(system: MaybeSystem, gain: np.ndarray) -> np.ndarray:
