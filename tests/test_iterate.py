@@ -22,7 +22,12 @@ from check_models import (
 from check_models import to_fraction as fraction
 
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
-from ridegen.check.iterate import interval_iteration, policy_iteration, value_iteration
+from ridegen.check.iterate import (
+    CycleGuard,
+    interval_iteration,
+    policy_iteration,
+    value_iteration,
+)
 from ridegen.check.policy import (
     collapse_end_components,
     end_components,
@@ -376,3 +381,13 @@ def test_interval_iteration_bounds_its_rounding() -> None:
     solution = interval_iteration(system, True, 1e-10)
     value = float(solution.values[system.states.tolist().index(0)])
     assert abs(F(value) - F(3, 10)) <= solution.precision.bound
+
+
+def test_a_policy_met_again_leaves_only_sure_gains() -> None:
+    """Both policy iterations (probabilities and rewards) hash the policies they solve; the
+    first repeat switches them to sure gains for good."""
+    cycles = CycleGuard()
+    first, second = np.array([0, 2, 5]), np.array([1, 2, 5])
+    assert not cycles.visit(first) and not cycles.visit(second)
+    assert cycles.visit(first.copy())
+    assert cycles.visit(np.array([1, 3, 5]))  # new, but the iteration has already cycled
