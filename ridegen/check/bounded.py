@@ -204,7 +204,9 @@ def floating_induction(induction: Induction) -> BoundedResult:
     error = induction.start_error * float(np.max(np.abs(x), initial=0.0))
     first = np.full(mdp.n_states, -1, dtype=np.int64)
     fixed_after: int | None = None
+    progress = exact_solver.Progress(True, "backward induction in floating point")
     for step in range(steps):
+        progress.report(f"step {step + 1} of {steps}")
         q = constants + mdp.matrix @ x
         best = reduce.reduceat(q, starts)
         following = np.where(stepping, best, induction.start)

@@ -157,14 +157,16 @@ class Budget:
 
 
 class Progress:
-    """Tells a user waiting for a forced exact solve what it is doing, on stderr.
+    """Tells a user waiting for a forced exact solve (or a long backward induction) what it is
+    doing, on stderr.
 
     Silent for the first :data:`PROGRESS_AFTER` seconds and between reports; the clock decides
     only when to speak, never what is computed.
     """
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, what: str = "exact values") -> None:
         self.enabled = enabled
+        self.what = what
         self._next = time.monotonic() + PROGRESS_AFTER
 
     def report(self, message: str) -> None:
@@ -173,7 +175,7 @@ class Progress:
         now = time.monotonic()
         if now >= self._next:
             self._next = now + PROGRESS_AFTER
-            print(f"ridegen: exact values: {message}", file=sys.stderr, flush=True)
+            print(f"ridegen: {self.what}: {message}", file=sys.stderr, flush=True)
 
 
 Row = tuple[dict[int, Fraction], Fraction]
