@@ -146,10 +146,9 @@ def _solve(
     exact_start: list[Fraction] | None,
     exact_constants: list[Fraction] | None,
 ) -> BoundedResult:
+    """Exact values where asked (``exact``) or worth trying (None: a small exact model, within
+    the exact solver's budget), else the floats."""
     mdp = induction.mdp
-    result = floating_induction(induction)
-    if exact is False:
-        return result
     if exact:
         exact_solver.require_exact_probabilities(mdp)
         if exact_start is None or exact_constants is None:
@@ -157,21 +156,24 @@ def _solve(
                 "exact values need rewards that are decimals of at most six places",
                 hint="drop --exact to compute in floating point",
             )
-    elif mdp.exact is None:
+        everything = exact_solver.Budget(None)
+        progress = exact_solver.Progress(True)
+        return exact_induction(induction, exact_start, exact_constants, everything, progress)
+    result = floating_induction(induction)
+    if exact is False or mdp.exact is None:
         return result
-    elif exact_start is None or exact_constants is None:
+    if exact_start is None or exact_constants is None:
         result.stats["exact_skipped"] = "a reward is not a short decimal"
         return result
-    elif mdp.n_states > exact_solver.AUTO_EXACT_STATES:
+    if mdp.n_states > exact_solver.AUTO_EXACT_STATES:
         result.stats["exact_skipped"] = (
             f"{mdp.n_states} states, more than the {exact_solver.AUTO_EXACT_STATES} the "
             "default tries exactly (--exact computes them anyway)"
         )
         return result
-    budget = exact_solver.Budget(None if exact else exact_solver.AUTO_EXACT_BUDGET)
     try:
-        progress = exact_solver.Progress(bool(exact))
-        return exact_induction(induction, exact_start, exact_constants, budget, progress)
+        budget = exact_solver.Budget(exact_solver.AUTO_EXACT_BUDGET)
+        return exact_induction(induction, exact_start, exact_constants, budget)
     except exact_solver.ExactTooCostly as e:
         result.stats["exact_skipped"] = f"{e} (--exact computes them anyway)"
         return result
