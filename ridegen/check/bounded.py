@@ -284,7 +284,6 @@ def exact_induction(
     reduce = np.maximum if induction.maximize else np.minimum
     starts = mdp.choice_start[:-1]
     targets = mdp.transition_target
-    transitions_of = mdp.transition_start[:-1]
     n = numerators
     power = 1  # L^i
     first = np.full(mdp.n_states, -1, dtype=np.int64)
@@ -296,9 +295,7 @@ def exact_induction(
         if progress is not None:
             progress.report(f"step {step + 1} of {steps} (numerators of {bits} bits)")
         power *= scale
-        products = weights * n[targets]
-        sums = _reduce_rows(products, transitions_of, len(weights))
-        q = gamma * power + sums
+        q = gamma * power + exact_solver.integer_row_sums(mdp.transition_start, targets, weights, n)
         best = reduce.reduceat(q, starts) if mdp.n_choices else q[:0]
         following = np.where(stepping, best, fixed * power)
         last = step == steps - 1 or bool(np.all(following == n * scale))
@@ -324,14 +321,3 @@ def _fixed(fixed_after: int | None) -> str:
         return " (no step changes a value)"
     step = "step" if fixed_after == 1 else "steps"
     return f" (no value changes after {fixed_after} {step})"
-
-
-def _reduce_rows(products: np.ndarray, row_start: np.ndarray, n_rows: int) -> np.ndarray:
-    """Per choice, the sum of its transitions' products (Python integers; 0 for none)."""
-    if n_rows == 0:
-        return products[:0]
-    padded = np.append(products, 0)
-    sums = np.add.reduceat(padded, row_start)
-    empty = row_start == np.append(row_start[1:], len(products))
-    sums[empty] = 0
-    return sums

@@ -279,7 +279,7 @@ class IntegerRows:
 
     def products(self, m: np.ndarray) -> np.ndarray:
         """``sum_j coefficient_rj m_j`` per row, exactly (Python integers)."""
-        return _row_sums(self.indptr, self.indices, self.data, m)
+        return integer_row_sums(self.indptr, self.indices, self.data, m)
 
     def fractions(self) -> list[Row | None]:
         """The rows as Fractions (for :func:`solve_chain_exact`); None where not allowed."""
@@ -298,7 +298,7 @@ class IntegerRows:
         return rows
 
 
-def _row_sums(
+def integer_row_sums(
     indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, m: np.ndarray
 ) -> np.ndarray:
     """``sum_k data_k m[indices_k]`` per CSR row, in Python integers (empty rows give 0)."""
@@ -485,7 +485,7 @@ class IntegerChain:
 
     def times(self, m: np.ndarray) -> np.ndarray:
         """``A m`` exactly, in Python integers."""
-        sums = _row_sums(self.indptr, self.indices, self.data, m)
+        sums = integer_row_sums(self.indptr, self.indices, self.data, m)
         return self.scale.astype(object) * m - sums
 
     def verify(self, values: ChainValues) -> bool:
