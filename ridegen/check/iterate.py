@@ -515,20 +515,17 @@ def sure_switch(
 def optimality_precision(statement: str, error_bound: float, optimality: Optimality) -> Precision:
     """``verified`` with a bound on the distance to the optimum, or ``policy`` (the bound holds
     for the policy's values only) where no certificate was found."""
-    if np.isfinite(optimality.bound) and optimality.sweeps:
-        statement += (
-            f"; within {optimality.bound:.1e} of the optimum (by {optimality.sweeps} sweeps of "
-            "value iteration bounding it, rounded safely"
-        )
-        if optimality.reason:
-            statement += f"; the expected steps are not bounded: {optimality.reason}"
-        statement += ")"
-        return Precision("verified", max(error_bound, optimality.bound), statement)
     if np.isfinite(optimality.bound):
-        statement += (
-            f"; within {optimality.bound:.1e} of the optimum (no choice gains more than "
-            f"{optimality.gain:.1e} a step, over at most {optimality.steps:.3g} expected steps)"
-        )
+        if optimality.sweeps:
+            how = f"by {optimality.sweeps} sweeps of value iteration bounding it, rounded safely"
+            if optimality.reason:
+                how += f"; the expected steps are not bounded: {optimality.reason}"
+        else:
+            how = (
+                f"no choice gains more than {optimality.gain:.1e} a step, over at most "
+                f"{optimality.steps:.3g} expected steps"
+            )
+        statement += f"; within {optimality.bound:.1e} of the optimum ({how})"
         return Precision("verified", max(error_bound, optimality.bound), statement)
     statement += f"; the distance to the optimum is not bounded: {optimality.reason}"
     return Precision("policy", error_bound, statement)
