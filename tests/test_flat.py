@@ -451,3 +451,78 @@ def test_sparse_state_values() -> None:
     assert assert_equivalent(text)
     fast, _ = both_ways(text)
     assert fast.mdp.state_values[:, 0].tolist() == [0, big, 2 * big]  # type: ignore[attr-defined]
+
+
+# ----------------------------------------------------------------------------------------------
+# Reward structures after an export (costs a user adds)
+
+REWARD_TAILS = [
+    'rewards "steps"\n  true : 1;\nendrewards\n',
+    '// costs\nrewards "time"\n  s<5 : 2.5;\n  s>=5 & s<20 : s/4;\n  [GoRight] true : 1;\n'
+    "  [FollowRoad] mod(s, 3)=0 : 0.5;\nendrewards\n\nrewards\n  [] s=0 : 3;\nendrewards\n",
+    'rewards "r"\n  [GoLeft] s>2 : 1/3;\n  true : max(0, 10 - s);\nendrewards\n'
+    'rewards "z"\nendrewards\n',
+]
+
+
+def both_ways_with_rewards(text: str, monkeypatch: pytest.MonkeyPatch) -> tuple[object, object]:
+    """(the model load_model builds, the general path's), the first through the fast path:
+    the general path's build is forbidden while it loads."""
+    from ridegen.prism import builder
+
+    source = SourceText(text, "model.nm")
+    general = load_model(source, fast_path=False)
+    with monkeypatch.context() as patch:
+        patch.setattr(builder._Builder, "build", lambda self: pytest.fail("the general path"))
+        fast = load_model(source)
+    return fast, general
+
+
+@pytest.mark.parametrize("tail", REWARD_TAILS)
+def test_reward_structures_after_an_export_keep_the_fast_path(
+    tail: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The commands through the fast path, the reward structures through lark alone: the same
+    model and the same reward arrays as lark reading the whole file."""
+    for name in ("ride.nm", "grid"):
+        export = (
+            (MODELS / name).read_text()
+            if name != "grid"
+            else export_text(build_mdp(synthetic_road_map(grid_road_map(5, 4), seed=54)))
+        )
+        fast, general = both_ways_with_rewards(export + tail, monkeypatch)
+        assert_same_mdp(fast.mdp, general.mdp)  # type: ignore[attr-defined]
+        assert list(fast.rewards) == list(general.rewards)  # type: ignore[attr-defined]
+        for structure, (state, action) in general.rewards.items():  # type: ignore[attr-defined]
+            fast_state, fast_action = fast.rewards[structure]  # type: ignore[attr-defined]
+            assert np.array_equal(fast_state, state) and np.array_equal(fast_action, action)
+        assert fast.synchs == general.synchs  # type: ignore[attr-defined]
+
+
+def test_errors_in_reward_structures_after_an_export_are_the_general_paths() -> None:
+    """Positions and words as lark reading the whole file gives them: a reward item's
+    unknown action, a syntax error, and a negative reward, kept for a property that uses it."""
+    export = (MODELS / "ride.nm").read_text()
+    for tail in (
+        'rewards "r"\n  [Fly] true : 1;\nendrewards\n',
+        'rewards "r"\n  true : ;\nendrewards\n',
+    ):
+        messages = []
+        for fast_path in (True, False):
+            with pytest.raises(RidegenError) as raised:
+                load_model(SourceText(export + tail, "ride.nm"), fast_path=fast_path)
+            messages.append(str(raised.value))
+        assert messages[0] == messages[1]
+        assert f"ride.nm:{export.count(chr(10)) + 2}:" in messages[0]
+    tail = 'rewards "r"\n  s=3 : -1;\nendrewards\n'
+    fast = load_model(SourceText(export + tail, "ride.nm"))
+    general = load_model(SourceText(export + tail, "ride.nm"), fast_path=False)
+    assert str(fast.negative_rewards["r"]) == str(general.negative_rewards["r"])
+
+
+def test_labels_after_reward_structures_go_to_lark() -> None:
+    """Only reward structures may follow: anything else after them is read by lark whole."""
+    export = (MODELS / "ride.nm").read_text()
+    text = export + 'rewards "r"\n  true : 1;\nendrewards\nlabel "far" = s>20;\n'
+    model = load_model(SourceText(text, "ride.nm"))
+    assert "far" in model.mdp.labels and "r" in model.rewards

@@ -9,7 +9,7 @@ expression, and folds constants away. ``explore`` then builds the reachable stat
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 
 from ridegen.errors import RidegenError, SourceText
@@ -17,8 +17,15 @@ from ridegen.prism import ast
 from ridegen.prism import expressions as ex
 from ridegen.prism.ast import Expr, LocatedError, Value
 from ridegen.prism.encoding import StateVariable
-from ridegen.prism.explore import CompiledCommand, CompiledUpdate, Program, RewardItems, explore
-from ridegen.prism.flat import read_flat
+from ridegen.prism.explore import (
+    CompiledCommand,
+    CompiledUpdate,
+    Program,
+    RewardItems,
+    explore,
+    reward_arrays,
+)
+from ridegen.prism.flat import FlatModel, build_flat, parse_flat
 from ridegen.prism.model import Model
 from ridegen.prism.parser import located, parse_expression, parse_model
 
@@ -44,9 +51,12 @@ def load_model(
     :mod:`ridegen.prism.flat` unless fast_path is False; everything else by lark.
     """
     if fast_path and not constants:
-        flat = read_flat(source, max_states)
-        if flat is not None:
-            return flat
+        flat = parse_flat(source)
+        model = build_flat(flat, max_states) if flat is not None else None
+        if flat is not None and model is not None and flat.rewards_text is not None:
+            model = _with_rewards(source, flat, model, max_states)
+        if model is not None:
+            return model
     tree = parse_model(source)
     try:
         return _Builder(
@@ -59,6 +69,28 @@ def load_model(
         ).build()
     except LocatedError as e:
         raise located(source, e) from None
+
+
+def _with_rewards(
+    source: SourceText, flat: FlatModel, model: Model, max_states: int
+) -> Model | None:
+    """The flat model with the reward structures after it, read by lark from a text of their
+    own (:meth:`FlatModel.rewards_program`) and evaluated over the flat model's states as the
+    general path does; None where that text holds more than reward structures (labels after
+    them, say): the general path reads the whole file then."""
+    text = flat.rewards_program()
+    if text is None:
+        return None
+    tree = parse_model(SourceText(text, source.name))
+    if tree.labels or tree.formulas or tree.constants or tree.globals or len(tree.modules) != 1:
+        return None
+    try:
+        program = _Builder(source, tree, {}, max_states, False, {}).program()
+        rewards, negative = reward_arrays(program, model.mdp)
+    except LocatedError as e:
+        raise located(source, e) from None
+    negative_rewards = {name: located(source, e) for name, e in negative.items()}
+    return replace(model, rewards=rewards, negative_rewards=negative_rewards)
 
 
 def map_module(
@@ -230,25 +262,7 @@ class _Builder:
         self.declared[name] = (kind, node)
 
     def build(self) -> Model:
-        self._check_model_type()
-        self._expand_formulas()
-        self._expand_modules()
-        self._evaluate_constants()
-        self._declare_variables()
-        self._prepare_commands()
-        self._prepare_labels()
-        self._prepare_rewards()
-        program = Program(
-            source=self.source,
-            variables=self.variables,
-            variable_index=self.variable_index,
-            module_names=[m.name for m in self.modules],
-            commands=self.commands,
-            synchs=self.synchs,
-            alphabets=self.alphabets,
-            labels=self.labels,
-            reward_items=self.reward_items,
-        )
+        program = self.program()
         mdp, rewards, negative = explore(program, self.max_states, self.warnings)
         return Model(
             mdp=mdp,
@@ -263,6 +277,28 @@ class _Builder:
             variable_types={v.name: v.type for v in self.variables},
             modules=tuple(m.name for m in self.modules),
             synchs=tuple(self.synchs),
+        )
+
+    def program(self) -> Program:
+        """The model's declarations checked and compiled, ready to explore."""
+        self._check_model_type()
+        self._expand_formulas()
+        self._expand_modules()
+        self._evaluate_constants()
+        self._declare_variables()
+        self._prepare_commands()
+        self._prepare_labels()
+        self._prepare_rewards()
+        return Program(
+            source=self.source,
+            variables=self.variables,
+            variable_index=self.variable_index,
+            module_names=[m.name for m in self.modules],
+            commands=self.commands,
+            synchs=self.synchs,
+            alphabets=self.alphabets,
+            labels=self.labels,
+            reward_items=self.reward_items,
         )
 
     def _check_model_type(self) -> None:

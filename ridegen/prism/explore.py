@@ -519,6 +519,15 @@ def explore(
     return mdp, rewards, explorer.negative_rewards
 
 
+def reward_arrays(program: Program, mdp: MDP) -> tuple[Rewards, dict[str, LocatedError]]:
+    """The reward arrays of ``program``'s reward structures over ``mdp``, built elsewhere (by
+    the flat reader) over the same variables, and the negative rewards' errors, as
+    :func:`explore` gives them."""
+    explorer = _Explorer(program, mdp.n_states, [])
+    assert mdp.state_values is not None
+    return explorer._rewards(mdp, mdp.state_values), explorer.negative_rewards
+
+
 class _Explorer:
     def __init__(self, program: Program, max_states: int, warnings: list[str]) -> None:
         self.source = program.source
