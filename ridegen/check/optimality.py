@@ -92,12 +92,12 @@ def _data_error(system: MaybeSystem) -> DataError:
 
 
 def row_gains(
-    system: MaybeSystem, values: np.ndarray, maximize: bool, constant: np.ndarray | None = None
+    system: MaybeSystem, values: np.ndarray, maximize: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per row, its gain over its state's value, ``+-(P_a v + b_a - v_s)``, computed in
     extended precision, and a bound on how far that may be from the gain in the model's exact
     numbers (the rounding of the sum, and the doubles' distance from the model's numbers)."""
-    constant = system.to_yes if constant is None else constant
+    constant = system.to_yes
     extended = system.matrix.astype(EXTENDED)
     v = values.astype(EXTENDED)
     q = extended @ v + constant.astype(EXTENDED)
