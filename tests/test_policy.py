@@ -30,6 +30,8 @@ from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
 from ridegen.check.policy import (
     DIRECT_SOLVE_STATES,
     EXACT_DATA,
+    EXTENDED,
+    EXTENDED_ROUNDING,
     REUSE_ADDED,
     ChainSolver,
     added_entries,
@@ -42,7 +44,9 @@ from ridegen.check.policy import (
     most_probable_policy,
     policy_values,
     qualitative_policy,
+    relative_rounding,
     solve_chain,
+    sum_rounding,
     verify_policy,
 )
 from ridegen.mdp import MDP
@@ -359,6 +363,62 @@ def test_data_error_of_a_model() -> None:
     # a double that is not its exact fraction is not taken for it
     wrong = replace(halves, transition_probability=np.nextafter(halves.transition_probability, 1.0))
     assert not wrong.dyadic_probabilities
+
+
+def _random_rows(rng: np.random.Generator, n_rows: int, signed: bool):
+    """Rows of exact fractions (not doubles: denominators 3, 7, 1000, 999) as a CSR array of
+    their doubles, the fractions themselves, and doubles x, b and own to sum them with."""
+    k = 12
+    indptr, indices, exact_rows = [0], [], []
+    for _ in range(n_rows):
+        width = int(rng.integers(1, 9))
+        columns = rng.choice(k, size=width, replace=False)
+        denominator = int(rng.choice([3, 7, 1000, 999]))
+        weights = [Fraction(int(rng.integers(1, 50)), denominator) for _ in columns]
+        total = sum(weights) * Fraction(int(rng.integers(100, 200)), 100)
+        exact_rows.append([w / total for w in weights])
+        indices.extend(columns.tolist())
+        indptr.append(len(indices))
+    data = [float(p) for row in exact_rows for p in row]
+    matrix = sp.csr_array((data, indices, indptr), shape=(n_rows, k))
+    low = -1.0 if signed else 0.0
+    x = rng.uniform(low, 1.0, k) * 10.0 ** rng.integers(-3, 4, k)
+    constants = [Fraction(int(rng.integers(0, 1000)), 999) for _ in range(n_rows)]
+    return matrix, exact_rows, x, constants
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_rounding_of_a_row_sum_is_bounded_in_the_models_numbers(seed: int) -> None:
+    """``sum_rounding`` and ``relative_rounding`` bound every computed row sum's distance from
+    the sum of the model's exact fractions, in doubles and in extended precision, also where the
+    sum cancels to nearly nothing (``own`` is the row's own value)."""
+    rng = np.random.default_rng(seed)
+    matrix, exact_rows, x, constants = _random_rows(rng, 300, signed=seed % 2 == 0)
+    b = np.array([float(c) for c in constants])
+    data = policy_module.DataError(policy_module.ROUNDING, policy_module.ROUNDING)
+    entries = np.diff(matrix.indptr)
+    exact = [
+        sum(p * Fraction(float(x[j])) for p, j in zip(row, matrix.indices[start:end], strict=True))
+        + c
+        for row, c, start, end in zip(
+            exact_rows, constants, matrix.indptr[:-1], matrix.indptr[1:], strict=True
+        )
+    ]
+    for kind, unit in ((np.float64, policy_module.ROUNDING), (EXTENDED, EXTENDED_ROUNDING)):
+        computed = matrix.astype(kind) @ x.astype(kind) + b.astype(kind)
+        own = computed.astype(np.float64)  # a near-cancelling row: computed - own
+        cancelled = computed - own.astype(kind)
+        moved = abs(matrix) @ np.abs(x)
+        plain = sum_rounding(entries, moved, b, data, unit)
+        cancelling = sum_rounding(entries, moved, b, data, unit, own=own)
+        relative = relative_rounding(entries, data, unit)
+        for i, truth in enumerate(exact):
+            value = Fraction(*computed[i].as_integer_ratio())
+            assert abs(value - truth) <= Fraction(float(plain[i]))
+            remainder = Fraction(*cancelled[i].as_integer_ratio())
+            assert abs(remainder - (truth - Fraction(own[i]))) <= Fraction(float(cancelling[i]))
+            if seed % 2 == 1:  # non-negative x and b: the bound relative to the computed value
+                assert abs(value - truth) <= Fraction(float(relative[i])) * value
 
 
 def _grid_chain(side: int, rng: np.random.Generator, leave: float) -> sp.csr_array:

@@ -17,10 +17,10 @@ default gives up at the exact solver's budget and keeps the floats.
 In floating point, the error is bounded as the recursion runs. Min and max do not expand
 distances, and an exact distribution keeps at most its mass among the stepping states (at most
 1; the other states' values are exact), so the distance from the exact values is at most that
-mass times the last step's distance plus the step's own rounding: the sum of a row of w terms
-is off by (w + 1) u of its size, and the doubles' distance from the model's numbers adds their
-relative error times the row's size (values and rewards are non-negative, so a row's size is
-its value). A fixed point repeats its last step's rounding for every step left; where every
+mass times the last step's distance plus the step's own rounding, which values and rewards
+being non-negative bound relative to the row's value
+(:func:`~ridegen.check.policy.relative_rounding`: the sum's rounding, and the doubles' distance
+from the model's numbers). A fixed point repeats its last step's rounding for every step left; where every
 choice leaves the stepping states with some probability (until), those errors fade.
 """
 
@@ -35,7 +35,7 @@ import numpy as np
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import check_sets
 from ridegen.check.iterate import Precision
-from ridegen.check.policy import ROUNDING, model_data_error
+from ridegen.check.policy import ROUNDING, DataError, model_data_error, relative_rounding
 from ridegen.check.rewards import choice_rewards, decimal_rewards, refuse_negative
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -197,9 +197,11 @@ def floating_induction(induction: Induction) -> BoundedResult:
     starts = mdp.choice_start[:-1]
     constants = induction.constants
     data = model_data_error(mdp, np.arange(mdp.n_choices))
-    # per choice: the rounding of its sum, and the doubles' distance from the model's numbers
-    terms = np.diff(mdp.transition_start) + (constants != 0)
-    summing = (terms + 1) * ROUNDING
+    # per choice, relative to its value: the rounding of its sum, and the doubles' distance
+    # from the model's numbers (of the rewards: their decimals')
+    relative = relative_rounding(
+        np.diff(mdp.transition_start), DataError(data.matrix, induction.constant_error)
+    )
     stepping_choice = stepping[mdp.choice_state]
     kept = _kept_mass(mdp, stepping, stepping_choice, data.matrix)
     x = induction.start.copy()
@@ -212,9 +214,8 @@ def floating_induction(induction: Induction) -> BoundedResult:
         q = constants + mdp.matrix @ x
         best = reduce.reduceat(q, starts)
         following = np.where(stepping, best, induction.start)
-        moved = q - constants
-        rounding = summing * q + data.matrix * moved + induction.constant_error * constants
-        step_error = float(np.max(rounding[stepping_choice], initial=0.0)) * (1 + 8 * ROUNDING)
+        rounding = relative[stepping_choice] * q[stepping_choice]
+        step_error = float(np.max(rounding, initial=0.0)) * (1 + 8 * ROUNDING)
         last = step == steps - 1 or np.array_equal(following, x)
         if last:  # this step and every one after it repeat this rounding
             error = _after(error, step_error, kept, steps - step)

@@ -30,6 +30,7 @@ import numpy as np
 
 from ridegen.check.optimality import Optimality, certify_optimality
 from ridegen.check.policy import (
+    EXACT_DATA,
     ChainSolver,
     Factoring,
     MaybeSystem,
@@ -39,7 +40,7 @@ from ridegen.check.policy import (
     min_policy,
     most_probable_policy,
     reaching_yes,
-    row_rounding,
+    sum_rounding,
 )
 
 BELLMAN_TOLERANCE = 1e-12
@@ -260,9 +261,12 @@ def interval_iteration(
                 gap = float((bounds[:, 1] - bounds[:, 0]).max(initial=0.0))
             else:
                 target /= 4
-    # Each step's rounding moves a bound by at most row_rounding, and T moves no state by more
-    # than the largest move of its argument: k steps carry at most k times that.
-    rounding = iterations * row_rounding(work.matrix, bounds[:, 1], work.to_yes)
+    # Each step's rounding moves a bound by at most a row's rounding, and T moves no state by
+    # more than the largest move of its argument: k steps carry at most k times that.
+    entries = np.diff(work.matrix.indptr)
+    moved = work.matrix @ bounds[:, 1]  # the bounds are non-negative
+    per_row = sum_rounding(entries, moved, work.to_yes, EXACT_DATA)
+    rounding = iterations * float(per_row.max(initial=0.0))
     if quotient is not None:
         bounds = bounds[quotient.state_of]
     lower, upper = bounds[:, 0].copy(), bounds[:, 1].copy()

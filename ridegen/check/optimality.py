@@ -49,6 +49,8 @@ from ridegen.check.policy import (
     assumed_data_error,
     attractor,
     collapse_end_components,
+    relative_rounding,
+    sum_rounding,
 )
 
 STEPS_SLACK = 0.5
@@ -103,17 +105,12 @@ def row_gains(
     q = extended @ v + constant.astype(EXTENDED)
     sign = 1.0 if maximize else -1.0
     gain = (sign * (q - v[system.row_state])).astype(np.float64)
-    width = np.diff(system.matrix.indptr) + 3
+    entries = np.diff(system.matrix.indptr)
     magnitude = np.abs(values).astype(np.float64) * (1.0 + 2.0 * ROUNDING)
     moved = abs(system.matrix) @ magnitude
-    size = moved + np.abs(constant) + magnitude[system.row_state]
-    error = _data_error(system)
-    rounding = (
-        width * EXTENDED_ROUNDING * size
-        + error.matrix * moved
-        + error.constant * np.abs(constant)
-        + ROUNDING * np.abs(gain)  # the gain rounded to a double
-    ) * (1.0 + 8.0 * ROUNDING)
+    own = magnitude[system.row_state]
+    summing = sum_rounding(entries, moved, constant, _data_error(system), EXTENDED_ROUNDING, own)
+    rounding = (summing + ROUNDING * np.abs(gain)) * (1.0 + 8.0 * ROUNDING)  # gain to a double
     return gain, rounding
 
 
@@ -122,14 +119,11 @@ def _steps_slack(system: MaybeSystem, steps: np.ndarray) -> tuple[np.ndarray, np
     :func:`row_gains` (in the model's exact numbers, not the doubles')."""
     w = steps.astype(EXTENDED)
     slack = (w[system.row_state] - system.matrix.astype(EXTENDED) @ w).astype(np.float64)
-    width = np.diff(system.matrix.indptr) + 3
+    entries = np.diff(system.matrix.indptr)
     moved = abs(system.matrix) @ np.abs(steps)
-    error = _data_error(system)
-    rounding = (
-        width * EXTENDED_ROUNDING * (moved + steps[system.row_state])
-        + error.matrix * moved
-        + ROUNDING * np.abs(slack)
-    ) * (1.0 + 8.0 * ROUNDING)
+    own = steps[system.row_state]
+    summing = sum_rounding(entries, moved, 0.0, _data_error(system), EXTENDED_ROUNDING, own)
+    rounding = (summing + ROUNDING * np.abs(slack)) * (1.0 + 8.0 * ROUNDING)
     return slack, rounding
 
 
@@ -237,9 +231,7 @@ def _iterated_bound(
     values far from the target are tiny and those near it converge quickly. The sweeps stop
     when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them.
     """
-    error = _data_error(system)
-    width = np.diff(system.matrix.indptr) + 1
-    slack = ((width + 3) * ROUNDING + max(error.matrix, error.constant)) * (1.0 + 4.0 * ROUNDING)
+    slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
     factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
     v = values.astype(np.float64)
     x = np.full(system.n_states, 1.0 if maximize else 0.0)

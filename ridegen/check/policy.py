@@ -601,20 +601,16 @@ class ChainSolver:
         """A bound on the residual ``rhs - (I - P) x`` of the model's exact numbers, beyond the
         one computed from the doubles in arithmetic of unit roundoff ``unit``.
 
-        Computing a row of w entries may be off by (w + 3) u (|x| + |P| |x| + |b|) and read 0
-        where the true residual is not; the doubles' distance from the model's numbers adds
-        (see :class:`DataError`). Multiplied by the expected steps either may reach the digits
+        A computed row may read 0 where the true residual is not, by as much as
+        :func:`sum_rounding` says. Multiplied by the expected steps that may reach the digits
         claimed (a state that stays put with probability 1 - 1e-9 turns u into 1e-7).
         """
         if self.k == 0:
             return 0.0
-        width = int(np.diff(self.chain.indptr).max(initial=0)) + 3
         moved = self._magnitudes @ np.abs(x)
-        constant = np.abs(rhs)
-        arithmetic = width * unit * float((moved + constant + np.abs(x)).max(initial=0.0))
-        error = self.data_error
-        data = float((error.matrix * moved + error.constant * constant).max(initial=0.0))
-        return arithmetic + data
+        entries = np.diff(self.chain.indptr)
+        rounding = sum_rounding(entries, moved, rhs, self.data_error, unit, own=x)
+        return float(rounding.max(initial=0.0))
 
     @cached_property
     def _magnitudes(self) -> sp.csr_array:
@@ -695,19 +691,33 @@ class ChainSolver:
         return Factoring(self.uses_lu, ordering, self.fill, self.chain)
 
 
-def row_rounding(
-    matrix: sp.csr_array, x: np.ndarray, constant: np.ndarray, identity: bool = False
-) -> float:
-    """A bound on how far ``P x + b`` (or ``x - P x - b``, with ``identity``) computed in
-    doubles, from doubles near the model's numbers, may lie from the exact value, in any row:
-    w * u * max_i ((|P| |x|)_i + |b_i| [+ |x_i|]), w the longest row's entries plus 3."""
-    if matrix.shape[0] == 0:
-        return 0.0
-    width = int(np.diff(matrix.indptr).max(initial=0)) + 3
-    scale = abs(matrix) @ np.abs(x) + np.abs(constant)
-    if identity:
-        scale += np.abs(x)
-    return width * ROUNDING * float(scale.max(initial=0.0))
+def sum_rounding(
+    entries: np.ndarray,
+    moved: np.ndarray,
+    constant: np.ndarray | float,
+    data: DataError,
+    unit: float = ROUNDING,
+    own: np.ndarray | float = 0.0,
+) -> np.ndarray:
+    """Per row, how far ``P x + b - own`` computed in arithmetic of unit roundoff ``unit`` from
+    doubles may lie from its value in the model's exact numbers: every bound the checker states
+    on a floating row sum is this one.
+
+    ``entries`` is the row's number of entries w and ``moved`` its ``|P| |x|``. The w products
+    and the sum of them with b and own are off by at most (w + 3) u times the sum of the terms'
+    magnitudes, ``|P| |x| + |b| + |own|``; the doubles' distance from the model's numbers adds
+    ``data.matrix |P| |x| + data.constant |b|``.
+    """
+    size = np.abs(constant)
+    arithmetic = (entries + 3) * unit * (moved + size + np.abs(own))
+    return arithmetic + data.matrix * moved + data.constant * size
+
+
+def relative_rounding(entries: np.ndarray, data: DataError, unit: float = ROUNDING) -> np.ndarray:
+    """:func:`sum_rounding` of ``P x + b`` for non-negative x and b, per unit of the computed
+    row value: then ``|P| |x| + |b|`` is that value, up to its own rounding (the last factor)."""
+    relative = (entries + 3) * unit + max(data.matrix, data.constant)
+    return relative * (1.0 + 2.0 * (entries + 3) * unit)
 
 
 def solve_chain(
