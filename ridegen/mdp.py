@@ -173,6 +173,12 @@ class MDP:
             )
         return str(state)
 
+    def all_state_names(self) -> list[str]:
+        """Every state's :meth:`state_name`, in the states' order."""
+        if self.state_names is not None:
+            return list(self.state_names)
+        return [self.state_name(s) for s in range(self.n_states)]
+
     def state_tuple(self, state: int) -> str:
         """PRISM's form of a state in .sta and strategy files: ``(1,0,true)``."""
         if self.state_values is not None and self.variables:

@@ -4,6 +4,7 @@ Graphviz pictures of the policy."""
 from __future__ import annotations
 
 import itertools
+import json
 import re
 import textwrap
 from collections.abc import Iterator
@@ -512,6 +513,40 @@ def _breadth_first_under_policy(result: PropertyResult) -> np.ndarray:
 # JSON and strategies
 
 
+def json_text(data: object, allow_nan: bool = True) -> str:
+    """``data`` as JSON, indented by nesting, except that a list of plain values or of flat
+    objects (one entry per state: values, policies, names) is written on one line.
+
+    Python's indenting encoder is pure Python: at 10^6 states it took 15 s, a third of the
+    check; the one-line encoder is C and takes about a tenth of that. ``allow_nan`` as in
+    :func:`json.dumps`.
+    """
+    encoder = json.JSONEncoder(allow_nan=allow_nan)
+    return _json_block(data, 0, encoder) + "\n"
+
+
+def _json_block(value: object, depth: int, encoder: json.JSONEncoder) -> str:
+    pad, inner = " " * depth, " " * (depth + 1)
+    if isinstance(value, dict) and value:
+        items = [
+            f"{inner}{encoder.encode(str(key))}: {_json_block(item, depth + 1, encoder)}"
+            for key, item in value.items()
+        ]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(value, list) and value and _nested(value[0]):
+        items = [inner + _json_block(item, depth + 1, encoder) for item in value]
+        return "[\n" + ",\n".join(items) + "\n" + pad + "]"
+    return encoder.encode(value)
+
+
+def _nested(first: object) -> bool:
+    """Whether a list starting with ``first`` holds structure (properties, runs), not one
+    entry per state."""
+    if isinstance(first, list):
+        return True
+    return isinstance(first, dict) and any(isinstance(v, dict | list) for v in first.values())
+
+
 def json_report(model: Model, model_name: str, results: list[PropertyResult]) -> dict:
     mdp = model.mdp
     return {
@@ -523,7 +558,7 @@ def json_report(model: Model, model_name: str, results: list[PropertyResult]) ->
             "transitions": mdp.n_transitions,
             "initial_state": mdp.initial_state,
             "exact_probabilities": mdp.exact is not None,
-            "state_names": [mdp.state_name(s) for s in range(mdp.n_states)],
+            "state_names": mdp.all_state_names(),
             "warnings": list(model.warnings),
         },
         "properties": [_json_property(result) for result in results],
@@ -562,7 +597,7 @@ def _json_property(result: PropertyResult) -> dict:
     if result.solved is not None:
         entry["precomputation"] = precomputation(result)
     assert result.values is not None
-    entry["values"] = [json_number(v) for v in result.values]
+    entry["values"] = json_numbers(result.values)
     if result.exact_values is not None:
         entry["values_exact"] = [
             str(v) if isinstance(v, Fraction) else json_number(v) for v in result.exact_values
@@ -585,10 +620,7 @@ def _json_property(result: PropertyResult) -> dict:
             "description": found_witness.sentence(),
         }  # fmt: skip
     if _chosen_choices(result) is not None:
-        entry["policy"] = [
-            {"state": row.name, "action": row.action, "value": json_number(row.value)}
-            for row in policy_rows(result)
-        ]
+        entry["policy"] = _json_policy(result, entry["values"])
         found = route(result)
         if found is not None:
             entry["route"] = [prop.model.mdp.state_name(s) for s in found[0]]  # type: ignore[union-attr]
@@ -598,6 +630,31 @@ def _json_property(result: PropertyResult) -> dict:
             entry["failure_route"] = [prop.model.mdp.state_name(s) for s in failing[0]]  # type: ignore[union-attr]
             entry["failure_route_probability"] = failing[1]
     return entry
+
+
+def json_numbers(values: np.ndarray) -> list[float | str]:
+    """:func:`json_number` of every value, in one pass over the array."""
+    numbers: list[float | str] = np.asarray(values, dtype=np.float64).tolist()
+    for i in np.flatnonzero(np.isinf(values)):
+        numbers[i] = "Infinity" if values[i] > 0 else "-Infinity"
+    return numbers
+
+
+def _json_policy(result: PropertyResult, values: list[float | str]) -> list[dict]:
+    """The rows of :func:`policy_rows` without their notes, built by array operations: at 10^6
+    states a row at a time took seconds."""
+    mdp = result.prop.model.mdp  # type: ignore[union-attr]
+    choice = _chosen_choices(result)
+    assert choice is not None
+    chosen = choice >= 0
+    labels = np.array([a or "(unlabelled)" for a in mdp.actions], dtype=object)
+    actions = np.full(mdp.n_states, None, dtype=object)
+    actions[chosen] = labels[mdp.choice_action[choice[chosen]]]
+    names = mdp.all_state_names()
+    return [
+        {"state": name, "action": action, "value": value}
+        for name, action, value in zip(names, actions.tolist(), values, strict=True)
+    ]
 
 
 def json_number(value: float | None) -> float | str | None:

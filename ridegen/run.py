@@ -8,7 +8,6 @@ combination of values.
 from __future__ import annotations
 
 import itertools
-import json
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -29,7 +28,14 @@ from ridegen.prism.explicit import is_explicit, load_explicit
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput, PrismResult
     from ridegen.diff.prism_outputs import ConstantValue
-from ridegen.report import json_number, json_report, policy_dot, strategy_text, text_report
+from ridegen.report import (
+    json_number,
+    json_report,
+    json_text,
+    policy_dot,
+    strategy_text,
+    text_report,
+)
 
 _CONSTANT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
 _RANGE = re.compile(r"^(-?\d+):(-?\d+)(?::(-?\d+))?$")
@@ -218,7 +224,7 @@ def check_files(
         if not to_stdout:
             click.echo(text_report(model, model_file, results, policy_mode), nl=False)
     if json_file is not None:
-        write_text_atomic(json_file, json.dumps(_json_runs(runs, model_file), indent=1) + "\n")
+        write_text_atomic(json_file, json_text(_json_runs(runs, model_file)))
     if strategy_file is not None:
         write_text_atomic(strategy_file, strategy_text(_one_policy(runs, "--export-strategy")))
     if dot_file is not None:
@@ -355,7 +361,7 @@ def diff_files(
         data = report.to_dict()
         if strategy_json is not None:
             data["strategy"] = strategy_json
-        write_text_atomic(json_file, json.dumps(data, indent=1, allow_nan=False) + "\n")
+        write_text_atomic(json_file, json_text(data, allow_nan=False))
     if json_file != "-":
         click.echo(report.table())
         for line in strategy_lines:

@@ -24,7 +24,7 @@ from ridegen.files import read_source
 from ridegen.mdp import MDP
 from ridegen.prism import load_model
 from ridegen.regions import build_mdp
-from ridegen.report import DOT_STATES_MAX
+from ridegen.report import DOT_STATES_MAX, json_text
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 
 
@@ -719,3 +719,30 @@ def test_step_bounded_policy_table_of_a_large_model_lists_the_states_within_the_
     table = policy_table(out)
     assert sorted(table) == ["(s=0)", "(s=1)", "(s=2)", "(s=3)"], table
     assert table["(s=0)"] == ("go", "0.500000")  # two steps forward in three
+
+
+def test_json_text_reads_back_as_the_data_with_one_line_per_state_list() -> None:
+    """The JSON writer indents structure and puts each per-state list on one line; whatever
+    the layout, the text reads back as the data, strings escaped, infinities as Python's."""
+    data = {
+        "model": {"state_names": ['a"b', "c\\d", "é", "\n"], "warnings": [], "empty": {}},
+        "properties": [
+            {
+                "values": [0.1, 1e-300, float("inf"), -0.0, 3],
+                "policy": [{"state": "x", "action": None, "value": 0.5}] * 3,
+                "witness": {"holds": True, "route": ["x", "y"]},
+                "precomputation": {"yes": 1},
+            },
+            {"error": "unknown label"},
+        ],
+        "experiment": [[1, 2], [3]],
+    }
+    text = json_text(data)
+    assert json.loads(text) == data
+    lines = text.splitlines()
+    assert ' "properties": [' in lines and '   "precomputation": {' in lines
+    assert any(line.startswith('   "values": [0.1, 1e-300, Infinity') for line in lines)
+    assert any(line.startswith('   "policy": [{"state": "x"') for line in lines)
+    assert text.endswith("}\n") and text.isascii()
+    with pytest.raises(ValueError):
+        json_text(data, allow_nan=False)

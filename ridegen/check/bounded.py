@@ -17,11 +17,11 @@ default gives up at the exact solver's budget and keeps the floats.
 In floating point, the error is bounded as the recursion runs. Min and max do not expand
 distances, and an exact distribution keeps at most its mass among the stepping states (at most
 1; the other states' values are exact), so the distance from the exact values is at most that
-mass times the last step's distance plus the step's own rounding, which values and rewards
-being non-negative bound relative to the row's value
-(:func:`~ridegen.check.policy.relative_rounding`: the sum's rounding, and the doubles' distance
-from the model's numbers). A fixed point repeats its last step's rounding for every step left; where every
-choice leaves the stepping states with some probability (until), those errors fade.
+mass times the last step's distance plus the step's own rounding. Values and rewards are
+non-negative, so that rounding (the sum's, and the doubles' distance from the model's numbers)
+is bounded relative to the row's value: :func:`~ridegen.check.policy.relative_rounding`. A
+fixed point repeats its last step's rounding for every step left; where every choice leaves
+the stepping states with some probability (until), those errors fade.
 """
 
 from __future__ import annotations
