@@ -109,6 +109,42 @@ def test_zero_reward_loops_do_not_trap_rmin() -> None:
     assert np.isinf(result.values[0]) and result.values[2] == 0.0
 
 
+# A and B may pass the robot back and forth for free, for ever. Starting from A: exit (1) and
+# B: exit5 (5), the look-ahead finds 0 everywhere, and at B toA (first) ties with exit0: taking
+# the first tied row would make A -> B -> A a free loop that never reaches "goal".
+TIED_FREE_LOOP = """mdp
+module m
+  s : [0..2] init 0;
+  [exit] s=0 -> (s'=2);
+  [toB] s=0 -> (s'=1);
+  [toA] s=1 -> (s'=0);
+  [exit5] s=1 -> (s'=2);
+  [exit0] s=1 -> (s'=2);
+  [done] s=2 -> true;
+endmodule
+label "goal" = s=2;
+rewards "r"
+  [exit] true : 1;
+  [exit5] true : 5;
+endrewards
+"""
+
+
+def test_rmin_look_ahead_does_not_take_a_free_loop_for_a_tie() -> None:
+    """Policy iteration's look-ahead in floating point: the tied rows that would loop are
+    replaced by tied rows that reach the target, so the policy stays proper (else its chain
+    would be singular), and the minimum 0 is attained by A -> B -> exit0."""
+    model = load_model(SourceText(TIED_FREE_LOOP, "tied.nm"))
+    prop = parse_property_text('R{"r"}min=? [ F "goal" ]', model)[0]
+    result = check_property(prop, Options(method="pi", exact=False))
+    assert result.error is None, result.error
+    assert result.reward is not None and result.reward.stats["iterations"] >= 2
+    assert result.values[0] == result.values[1] == 0.0
+    policy = result.reward.policy
+    assert [model.mdp.action_of(int(policy[s])) for s in (0, 1)] == ["toB", "exit0"]
+    assert result.precision is not None and result.precision.kind == "verified"
+
+
 # The loop s=1 -> 6 -> 3 -> 1 is left with probability 1e-7 per round. "slow" keeps s=6 for
 # 1.4e9 steps a round (10^16 expected steps, beyond what doubles can solve); "fast" for about 1.
 STIFF_LOOP = """mdp

@@ -24,7 +24,7 @@ the rows of each state, so the cost per iteration is linear in the transitions.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -313,16 +313,18 @@ def _improved(
     improve: np.ndarray,
     maximize: bool,
     look_ahead: bool = True,
+    rewards: bool = False,
 ) -> np.ndarray:
     """The next policy of :func:`policy_iteration`: after a look-ahead, or the classic switch.
 
     After the look-ahead a state keeps its row while that row is within
-    :data:`TIE_TOLERANCE` of the best there, and takes the best row otherwise. Exact ties
-    are common (a plateau of states that all reach Qyes with the same probability, where a
-    retry loop makes every choice equally good), and the solve's rounding breaks them at
-    random: taking the rounding-best rows there makes them chase each other in circles.
-    For Pmax, states from which those rows would not reach Qyes take rows within the
-    tolerance that progress towards Qyes or towards the states that do (an attractor).
+    :data:`TIE_TOLERANCE` (relative to values above 1) of the best there, and takes the best
+    row otherwise. Exact ties are common (a plateau of states that all reach Qyes with the same
+    probability, where a retry loop makes every choice equally good), and the solve's rounding
+    breaks them at random: taking the rounding-best rows there makes them chase each other in
+    circles. Where a policy may miss the target (Pmax; Rmin through loops of zero reward),
+    states from which those rows would not reach it take rows within the tolerance that
+    progress towards it or towards the states that do (an attractor).
     """
     reduce = np.maximum if maximize else np.minimum
     sign = 1.0 if maximize else -1.0
@@ -330,14 +332,19 @@ def _improved(
         ahead = reduce(x, best)
         for _ in range(LOOKAHEAD - 1):
             ahead = reduce(ahead, system.best(system.q(ahead), maximize))
-        q_ahead = system.q(ahead)
-        best_ahead = system.best(q_ahead, maximize)[system.row_state]
-        tied = sign * (q_ahead - best_ahead) >= -TIE_TOLERANCE
+        with np.errstate(invalid="ignore"):  # rows of infinite reward
+            q_ahead = system.q(ahead)
+            best_ahead = system.best(q_ahead, maximize)[system.row_state]
+            slack = TIE_TOLERANCE * np.maximum(np.abs(best_ahead), 1.0)
+            tied = sign * (q_ahead - best_ahead) >= -slack
         candidate = np.where(tied[rows], rows, system.first_row(q_ahead == best_ahead))
-        if maximize:
-            proper = reaching_yes(system, candidate)
+        if maximize != rewards:
+            # rewards: a row leaves Q? for the target, or for infinity (never tied for Rmin)
+            exits = replace(system, to_yes=(~system.closed).astype(np.float64))
+            target = exits if rewards else system
+            proper = reaching_yes(target, candidate)
             if not proper.all():
-                candidate = np.where(proper, candidate, attractor(system, tied, proper))
+                candidate = np.where(proper, candidate, attractor(target, tied, proper))
         if np.all(candidate >= 0) and not np.array_equal(candidate, rows):
             return candidate
     attaining = sign * (q - best[system.row_state]) >= 0.0
@@ -366,8 +373,13 @@ def policy_iteration(
     rows: np.ndarray | None = None,
     tolerance: float = BELLMAN_TOLERANCE,
     max_iterations: int = 10_000,
+    rewards: bool = False,
 ) -> Solution:
     """Policy iteration from ``rows`` (a proper policy; by default :func:`initial_policy`).
+
+    With ``rewards`` the constants are expected rewards (inf on rows that risk an infinite
+    reward, which no minimising policy takes) and the values are not clipped to [0, 1]; the
+    rest is the same (see :mod:`ridegen.check.rewards`).
 
     Each round solves the current policy's chain (values v) and stops when no choice beats the
     current one by more than ``tolerance`` times the state's value: a small value may hide a
@@ -410,33 +422,31 @@ def policy_iteration(
         solved_rows = rows
         factoring = solver.factoring
         x, solve_residual = solver.solve(rhs)
-        x = np.clip(x, 0.0, 1.0)
-        q = system.q(x)
-        best = system.best(q, maximize)
-        improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
+        x = x if rewards else np.clip(x, 0.0, 1.0)
+        q, best, improve = _improvement(system, x, rows, maximize, tolerance)
         if sure_only or not improve.any() or iterations >= max_iterations:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
-            x = np.clip(x, 0.0, 1.0)
+            x = x if rewards else np.clip(x, 0.0, 1.0)
             solve_residual = solver.residual(x, rhs)
-            q = system.q(x)
-            best = system.best(q, maximize)
-            improve = sign * (best - q[rows]) > tolerance * np.maximum(x, best)
+            q, best, improve = _improvement(system, x, rows, maximize, tolerance)
             if iterations >= max_iterations:
                 break
             if sure_only or not improve.any():
                 optimality, switched = sure_gains(
-                    system, x, q, rows, maximize, error_bound, solver, iterations
+                    system, x, q, rows, maximize, error_bound, solver, iterations, rewards
                 )
                 if switched is None:
                     improve[:] = False
                     break
                 rows, previous = switched, None
                 continue
-        if previous is not None and np.any(sign * (x - previous) < -DECREASE_SLACK):
-            look_ahead = False
+        if previous is not None:
+            slack = DECREASE_SLACK * np.maximum(np.abs(previous), 1.0)
+            if np.any(sign * (x - previous) < -slack):
+                look_ahead = False
         previous = x
-        rows = _improved(system, rows, x, q, best, improve, maximize, look_ahead)
+        rows = _improved(system, rows, x, q, best, improve, maximize, look_ahead, rewards)
     residual = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
     converged = not improve.any()
     statement = policy_iteration_statement(
@@ -458,6 +468,21 @@ def policy_iteration(
             optimality_sweeps=optimality.sweeps,
         )
     return Solution(x, rows, "pi", converged, precision, stats)
+
+
+def _improvement(
+    system: MaybeSystem, x: np.ndarray, rows: np.ndarray, maximize: bool, tolerance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each row's Bellman step from ``x``, each state's best, and the states whose best beats
+    their policy's row by more than ``tolerance`` times their own value (a tolerance relative
+    to the largest value would hide gains of 1e-6 at states worth 10 behind values of 10^6
+    elsewhere)."""
+    with np.errstate(invalid="ignore"):  # rows of infinite reward
+        q = system.q(x)
+        best = system.best(q, maximize)
+        sign = 1.0 if maximize else -1.0
+        improve = sign * (best - q[rows]) > tolerance * np.maximum(np.abs(x), np.abs(best))
+    return q, best, improve
 
 
 class CycleGuard:

@@ -8,14 +8,17 @@ policy does (not Prob1E) -- and the rest is a stochastic shortest-path problem s
 iteration with sparse linear solves:
 
 - Rmax: every policy reaches b with probability 1 from the remaining states, so every policy
-  is proper and classic policy iteration converges;
+  is proper and policy iteration converges;
 - Rmin: choices that may lead to infinite reward are excluded, the iteration starts from a
   policy that reaches b (along the most probable paths to b: a breadth-first attractor may
   take a choice that leaves with probability 7e-10, whose chain needs more expected steps
-  than doubles can solve), and a state only switches to a strictly better choice. With
-  non-negative rewards that keeps every policy proper: a closed class of the new chain away
-  from b would have to contain a switched state, and summing its Bellman inequalities over
-  the class's stationary distribution gives 0 > (expected reward) >= 0.
+  than doubles can solve), and every next policy reaches b too. A classic switch (a state
+  only takes a strictly better choice) keeps it so with non-negative rewards: a closed class
+  of the new chain away from b would have to contain a switched state, and summing its
+  Bellman inequalities over the class's stationary distribution gives
+  0 > (expected reward) >= 0. The look-ahead's policy, which takes ties, is checked, and
+  where it would not reach b, tied choices that get closer to b stand in (see
+  :func:`ridegen.check.iterate.policy_iteration`, the same iteration as for probabilities).
   So zero-reward loops, which make PRISM warn "hasn't checked for zero-reward loops", cannot
   trap the result.
 
@@ -42,19 +45,11 @@ import numpy as np
 
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import prob0e, prob1a, prob1e
-from ridegen.check.iterate import (
-    CycleGuard,
-    Precision,
-    optimality_precision,
-    policy_iteration_statement,
-    sure_gains,
-)
-from ridegen.check.optimality import Optimality
+from ridegen.check.iterate import Precision, policy_iteration
 from ridegen.check.policy import (
     ROUNDING,
     ChainSolver,
     DataError,
-    Factoring,
     MaybeSystem,
     SingularChain,
     chain_backward,
@@ -68,8 +63,6 @@ from ridegen.mdp import MDP
 
 RELATIVE_TOLERANCE = 1e-12
 """A choice improves a state only by more than this, relative to the state's value."""
-
-MAX_ROUNDS = 10_000
 
 DECIMAL_DENOMINATOR = 10**6
 """A reward is taken as the decimal it prints as when that has at most six decimals; a
@@ -176,68 +169,21 @@ def reachability_reward(
     system = replace(
         system, to_yes=costs, data_error=DataError(system.data_error.matrix, 3 * ROUNDING)
     )
-    sign = 1.0 if maximize else -1.0
-    rounds = 0
-    factoring: Factoring | None = None
-    solved_rows: np.ndarray | None = None
-    singular = False
-    optimality: Optimality | None = None
-    cycles = CycleGuard()
-    while True:
-        rounds += 1
-        sure_only = cycles.visit(rows)
-        matrix, rhs = system.chain(rows)
-        changed = None if solved_rows is None else rows != solved_rows
-        solver = None  # the previous LU goes before the next is made (10^6 states: 0.4 GB)
-        try:
-            solver = ChainSolver(
-                matrix, previous=factoring, changed=changed, data_error=system.data_error
-            )
-        except SingularChain:
-            decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
-            if not (exact_solver.may_take_over(mdp, exact) and decimal):
-                raise
-            # exact policy iteration from this (proper) policy has the last word
-            stats["singular_in_doubles"] = "pi"
-            singular = True
-            break
-        solved_rows = rows
-        factoring = solver.factoring
-        x, _ = solver.solve(rhs)
-        q, best, improve = _improvement(system, x, rows, maximize)
-        if sure_only or not improve.any() or rounds >= MAX_ROUNDS:
-            # the values refined in extended precision have the last word
-            x, error_bound = solver.certify(x, rhs)
-            q, best, improve = _improvement(system, x, rows, maximize)
-            if rounds >= MAX_ROUNDS:
-                break
-            if sure_only or not improve.any():
-                optimality, switched = sure_gains(
-                    system, x, q, rows, maximize, error_bound, solver, rounds, rewards=True
-                )
-                if switched is None:
-                    improve[:] = False
-                    break
-                rows = switched
-                continue
-        attaining = q == best[system.row_state]
-        better = system.first_row(attaining & improve[system.row_state])
-        rows = np.where(improve, better, rows)
-    if singular:
+    try:
+        solution = policy_iteration(system, maximize, rows, RELATIVE_TOLERANCE, rewards=True)
+    except SingularChain:
+        decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
+        if not (exact_solver.may_take_over(mdp, exact) and decimal):
+            raise
+        # exact policy iteration from the (proper) starting policy has the last word
+        stats["singular_in_doubles"] = "pi"
         precision = Precision("none", None, "no floating values: the chain is singular")
         exact = True
     else:
-        assert solver is not None
-        bellman = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
-        converged = not improve.any()
-        statement = policy_iteration_statement(solver.name, error_bound, bellman, converged, rounds)
-        values[system.states] = x
-        stats.update(iterations=rounds, bellman_residual=bellman, solver=solver.name,
-                     solve_seconds=time.perf_counter() - clock)  # fmt: skip
-        if converged and optimality is not None:
-            precision = optimality_precision(statement, error_bound, optimality)
-        else:
-            precision = Precision("none", error_bound, statement)
+        rows = solution.rows
+        precision = solution.precision
+        values[system.states] = solution.values
+        stats.update(solution.stats, solve_seconds=time.perf_counter() - clock)
     exact_values: list[Fraction | float] | None = None
     if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
         clock = time.perf_counter()
@@ -254,21 +200,6 @@ def reachability_reward(
     policy[system.states] = system.choices[rows]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats)  # fmt: skip
-
-
-def _improvement(
-    system: MaybeSystem, x: np.ndarray, rows: np.ndarray, maximize: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each row's Bellman step from ``x``, each state's best, and the states whose best beats
-    their policy's row by more than :data:`RELATIVE_TOLERANCE` of their own value (a tolerance
-    relative to the largest value would hide gains of 1e-6 at states worth 10 behind values
-    of 10^6 elsewhere)."""
-    with np.errstate(invalid="ignore"):
-        q = system.q(x)
-    best = system.best(q, maximize)
-    sign = 1.0 if maximize else -1.0
-    tolerance = RELATIVE_TOLERANCE * np.maximum(np.abs(x), np.abs(best))
-    return q, best, sign * (best - q[rows]) > tolerance
 
 
 def policy_reward_values(
