@@ -339,12 +339,12 @@ def _improved(
             tied = sign * (q_ahead - best_ahead) >= -slack
         candidate = np.where(tied[rows], rows, system.first_row(q_ahead == best_ahead))
         if maximize != rewards:
-            # rewards: a row leaves Q? for the target, or for infinity (never tied for Rmin)
-            exits = replace(system, to_yes=(~system.closed).astype(np.float64))
-            target = exits if rewards else system
-            proper = reaching_yes(target, candidate)
+            reaching = system
+            if rewards:  # a row leaves Q? for the target, or for infinity (never tied for Rmin)
+                reaching = replace(system, to_yes=(~system.closed).astype(np.float64))
+            proper = reaching_yes(reaching, candidate)
             if not proper.all():
-                candidate = np.where(proper, candidate, attractor(target, tied, proper))
+                candidate = np.where(proper, candidate, attractor(reaching, tied, proper))
         if np.all(candidate >= 0) and not np.array_equal(candidate, rows):
             return candidate
     attaining = sign * (q - best[system.row_state]) >= 0.0
