@@ -517,9 +517,9 @@ def json_text(data: object, allow_nan: bool = True) -> str:
     """``data`` as JSON, indented by nesting, except that a list of plain values or of flat
     objects (one entry per state: values, policies, names) is written on one line.
 
-    Python's indenting encoder is pure Python: at 10^6 states it took 15 s, a third of the
-    check; the one-line encoder is C and takes about a tenth of that. ``allow_nan`` as in
-    :func:`json.dumps`.
+    Python's indenting encoder is pure Python, its one-line encoder C: at 10^6 states, with
+    the rows of :func:`_json_policy`, ``--json`` took 7 s instead of 21 s of a check of 49 s.
+    ``allow_nan`` as in :func:`json.dumps`.
     """
     encoder = json.JSONEncoder(allow_nan=allow_nan)
     return _json_block(data, 0, encoder) + "\n"
