@@ -113,7 +113,7 @@ def test_without_the_solves_it_needs_value_iteration_bounds_the_optimum() -> Non
     """Capped below the one further solve the tie needs, the steps are not found: Pmax falls
     back to value iteration from 1 (three sweeps reach 1/2 here, then rounding); Rmax, which
     has no start above the optimum, covers the policy's values only, and the kind and report
-    say so."""
+    say so, unless every reward is positive: then the values are steps."""
     from dataclasses import replace
 
     from ridegen.check.iterate import optimality_precision
@@ -146,6 +146,19 @@ def test_without_the_solves_it_needs_value_iteration_bounds_the_optimum() -> Non
     precision = optimality_precision("policy iteration", error, certificate)
     assert precision.kind == "policy" and precision.bound == error
     assert "not bounded" in precision.statement
+    # every reward positive (a costs 2, b 1, then 1 a step: the same tie, 3 both ways): the
+    # values themselves are expected steps, with no solve
+    positive = replace(system, to_yes=np.array([2.0, 1.0, 1.0, 1.0]))
+    matrix, rhs = positive.chain(rows)
+    solver = ChainSolver(matrix, prefer_lu=True)
+    x, _ = solver.solve(rhs)
+    x, error = solver.certify(x, rhs)
+    assert list(x) == [3.0, 1.0, 2.0]
+    certificate = certify_optimality(positive, x, rows, True, error, solver, 0, rewards=True)
+    assert 0.0 <= certificate.bound < 1e-14
+    assert certificate.steps == pytest.approx(3.0, rel=1e-9)  # the longer tied route's
+    precision = optimality_precision("policy iteration", error, certificate)
+    assert precision.kind == "verified" and "over at most 3 expected steps" in precision.statement
 
 
 def test_the_report_claims_only_the_policy_values_without_a_certificate() -> None:

@@ -196,21 +196,43 @@ def certify_optimality(
         bound, taken = _iterated_bound(work, state_of, values, maximize, sweeps)
         return Optimality(bound + final, c, np.inf, improving, "", taken)
 
+    def bounded_by(steps: np.ndarray) -> Optimality:
+        most = float(steps.max(initial=0.0))
+        bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
+        return Optimality(bound, c, most, improving)
+
     # minima: value iteration from 0 first (on road maps a tenth of one solve, and as tight
-    # as the values' own error); Pmax: the steps first (usually the policy's own)
+    # as the values' own error); Rmax: the values as steps first (one product); Pmax: the
+    # steps first (usually the policy's own)
     below = None if maximize else iterated()
+    if rewards and maximize:
+        found = _steps_of_rewards(work, values)
+        below = bounded_by(found) if found is not None else None
     if below is not None and below.bound <= values_error:
         return below
     steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves)
     if isinstance(steps, str):
         if rewards and maximize:  # Rmax: no start above the optimum to iterate from
+            if below is not None:
+                return replace(below, reason=steps)
             return Optimality(np.inf, c, np.inf, improving, steps)
         return replace(below if below is not None else iterated(), reason=steps)
-    most = float(steps.max(initial=0.0))
-    bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
-    if below is not None and below.bound < bound:
+    certificate = bounded_by(steps)
+    if below is not None and below.bound < certificate.bound:
         return below
-    return Optimality(bound, c, most, improving)
+    return certificate
+
+
+def _steps_of_rewards(system: MaybeSystem, values: np.ndarray) -> np.ndarray | None:
+    """Rmax: where every row's reward exceeds its gain, the values divided by the least
+    excess are expected steps W of every row (``W_s >= 1 + P_a W``), since
+    ``v_s - P_a v = r_a - gain_a``: no solve needed. None where some reward is too small."""
+    v = values.astype(np.float64)
+    slack, rounding = _steps_slack(system, v)
+    least = float((slack - rounding).min(initial=1.0))
+    if least <= 0.0:
+        return None
+    return v / least * (1.0 + 4.0 * ROUNDING)
 
 
 def _iterated_bound(
