@@ -174,10 +174,18 @@ class MDP:
         return str(state)
 
     def all_state_names(self) -> list[str]:
-        """Every state's :meth:`state_name`, in the states' order."""
+        """Every state's :meth:`state_name`, in the states' order: each variable's distinct
+        values are shown once (a state at a time took 3 us a variable)."""
         if self.state_names is not None:
             return list(self.state_names)
-        return [self.state_name(s) for s in range(self.n_states)]
+        if self.state_values is None or not self.variables:
+            return [str(s) for s in range(self.n_states)]
+        columns = []
+        for v, column in zip(self.variables, self.state_values.T, strict=True):
+            distinct, index = np.unique(column, return_inverse=True)
+            shown = np.array([f"{v.name}={v.show(x)}" for x in distinct.tolist()], dtype=object)
+            columns.append(shown[index].tolist())
+        return ["(" + ",".join(parts) + ")" for parts in zip(*columns, strict=True)]
 
     def state_tuple(self, state: int) -> str:
         """PRISM's form of a state in .sta and strategy files: ``(1,0,true)``."""

@@ -123,6 +123,7 @@ def policy_rows(result: PropertyResult) -> list[PolicyRow]:
     mdp = prop.model.mdp
     choice = _chosen_choices(result)
     right = prop.right_states
+    names = mdp.all_state_names()
     rows = []
     for state in range(mdp.n_states):
         c = int(choice[state]) if choice is not None else -1
@@ -130,9 +131,7 @@ def policy_rows(result: PropertyResult) -> list[PolicyRow]:
             action, note = mdp.action_of(c) or "(unlabelled)", ""
         else:
             action, note = None, _why_no_choice(result, state, right)
-        rows.append(
-            PolicyRow(state, mdp.state_name(state), action, float(result.values[state]), note)
-        )
+        rows.append(PolicyRow(state, names[state], action, float(result.values[state]), note))
     return rows
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from fractions import Fraction as F
 
 import numpy as np
@@ -12,7 +13,9 @@ import pytest
 from check_models import random_mdp
 
 from ridegen import mdp as mdp_module
+from ridegen.errors import SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
+from ridegen.prism import load_model
 
 
 def base() -> MDP:
@@ -419,3 +422,24 @@ def test_one_common_multiple_where_it_fits() -> None:
     assert mdp_module._common_multiple(np.array(PRIMES), 1) is None
     assert mdp_module._common_multiple(np.array([2, 3]), 2**62) is None
     assert mdp_module._common_multiple(np.array([2**21]), 1) is None
+
+
+def test_all_state_names_are_each_states_name() -> None:
+    """Names at once, as one state at a time gives them: region names, valuations of
+    integer (negative too) and Boolean variables, numbers."""
+    text = """mdp
+module m
+  x : [-2..2] init -2;
+  b : bool init false;
+  [] x<2 -> 0.5:(x'=x+1) + 0.5:(b'=!b);
+  [] x=2 -> true;
+endmodule
+"""
+    mdp = load_model(SourceText(text, "names.nm")).mdp
+    names = mdp.all_state_names()
+    assert names == [mdp.state_name(s) for s in range(mdp.n_states)]
+    assert "(x=-2,b=false)" in names and "(x=2,b=true)" in names
+    named = replace(mdp, state_names=[f"r{s}" for s in range(mdp.n_states)])
+    assert named.all_state_names() == [f"r{s}" for s in range(mdp.n_states)]
+    bare = replace(mdp, state_values=None, variables=())
+    assert bare.all_state_names() == [str(s) for s in range(mdp.n_states)]
