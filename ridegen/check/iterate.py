@@ -44,7 +44,8 @@ from ridegen.check.policy import (
 )
 
 BELLMAN_TOLERANCE = 1e-12
-"""A choice counts as an improvement only if it beats the current one by more than this."""
+"""A choice counts as an improvement only if it beats the current one by more than this,
+relative to the state's value (probabilities and expected rewards alike)."""
 
 LOOKAHEAD = 30
 """Bellman steps taken from a policy's values before choosing the next policy."""

@@ -61,9 +61,6 @@ from ridegen.check.policy import (
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
-RELATIVE_TOLERANCE = 1e-12
-"""A choice improves a state only by more than this, relative to the state's value."""
-
 DECIMAL_DENOMINATOR = 10**6
 """A reward is taken as the decimal it prints as when that has at most six decimals; a
 computed 1/3 (0.3333333333333333) is not, and keeps the result in floating point."""
@@ -170,7 +167,7 @@ def reachability_reward(
         system, to_yes=costs, data_error=DataError(system.data_error.matrix, 3 * ROUNDING)
     )
     try:
-        solution = policy_iteration(system, maximize, rows, RELATIVE_TOLERANCE, rewards=True)
+        solution = policy_iteration(system, maximize, rows, rewards=True)
     except SingularChain:
         decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
         if not (exact_solver.may_take_over(mdp, exact) and decimal):
