@@ -121,18 +121,27 @@ def policy_rows(result: PropertyResult) -> list[PolicyRow]:
     prop = result.prop
     assert prop.model is not None and result.values is not None
     mdp = prop.model.mdp
-    choice = _chosen_choices(result)
     right = prop.right_states
     names = mdp.all_state_names()
     rows = []
-    for state in range(mdp.n_states):
-        c = int(choice[state]) if choice is not None else -1
-        if c >= 0:
-            action, note = mdp.action_of(c) or "(unlabelled)", ""
-        else:
-            action, note = None, _why_no_choice(result, state, right)
+    for state, action in enumerate(_policy_actions(result)):
+        note = "" if action is not None else _why_no_choice(result, state, right)
         rows.append(PolicyRow(state, names[state], action, float(result.values[state]), note))
     return rows
+
+
+def _policy_actions(result: PropertyResult) -> list[str | None]:
+    """Each state's chosen action (``(unlabelled)`` for an unlabelled command), None where
+    the policy makes no choice, by array operations (10^6 states: a state at a time took
+    seconds)."""
+    mdp = result.prop.model.mdp  # type: ignore[union-attr]
+    actions = np.full(mdp.n_states, None, dtype=object)
+    choice = _chosen_choices(result)
+    if choice is not None:
+        chosen = choice >= 0
+        labels = np.array([a or "(unlabelled)" for a in mdp.actions], dtype=object)
+        actions[chosen] = labels[mdp.choice_action[choice[chosen]]]
+    return actions.tolist()
 
 
 def _chosen_choices(result: PropertyResult) -> np.ndarray | None:
@@ -640,19 +649,11 @@ def json_numbers(values: np.ndarray) -> list[float | str]:
 
 
 def _json_policy(result: PropertyResult, values: list[float | str]) -> list[dict]:
-    """The rows of :func:`policy_rows` without their notes, built by array operations: at 10^6
-    states a row at a time took seconds."""
-    mdp = result.prop.model.mdp  # type: ignore[union-attr]
-    choice = _chosen_choices(result)
-    assert choice is not None
-    chosen = choice >= 0
-    labels = np.array([a or "(unlabelled)" for a in mdp.actions], dtype=object)
-    actions = np.full(mdp.n_states, None, dtype=object)
-    actions[chosen] = labels[mdp.choice_action[choice[chosen]]]
-    names = mdp.all_state_names()
+    """The rows of :func:`policy_rows` without their notes (which cost a look per state)."""
+    names = result.prop.model.mdp.all_state_names()  # type: ignore[union-attr]
     return [
         {"state": name, "action": action, "value": value}
-        for name, action, value in zip(names, actions.tolist(), values, strict=True)
+        for name, action, value in zip(names, _policy_actions(result), values, strict=True)
     ]
 
 
