@@ -4,14 +4,19 @@
 For each size, a k x (k+1) grid of 4-way intersections (8 k (k+1) MDP states; dead-end stubs on
 the border, a seeded tenth of the roads Unsafe, one Destination) is written in ridegen's
 environment format with synthetic trial counts, exported with ridegen (timed), checked with
-ridegen on Pmax=? [ "is_S" U "is_D" ] (timed: parse, build, solve), and, when stormpy is
-installed and the size is within --storm-max-states, checked with Storm on the same .nm file.
+ridegen on Pmax=? [ "is_S" U "is_D" ] or --property (timed: parse, build, solve), and, when
+stormpy is installed and the size is within --storm-max-states, checked with Storm on the same
+.nm file. --steps-reward appends a reward structure "steps" (1 a step) to each export, for
+expected times such as R{"steps"}min=? [ F "is_D" ].
 Every step runs in its own process, so that each peak memory is its own. Times are wall-clock
 seconds on a shared machine: compare them as ratios within one run.
 
     python scripts/bench.py                      # sizes 11, 29, 99 (1,056 to 79,200 states)
     python scripts/bench.py --sizes 11,35,99,353 --json bench.json     # up to 10^6 states
     python scripts/bench.py --sizes 5,11,35 --methods auto,lp,pi,ii,vi --no-storm
+    python scripts/bench.py --sizes 99,353 --no-storm --property 'Pmin=? [ "is_S" U "is_D" ]'
+    python scripts/bench.py --sizes 99,353 --no-storm --steps-reward \
+        --property 'R{"steps"}min=? [ F "is_D" ]'
 
 With several --methods, the first gives the main row (auto: ridegen's defaults, exact values
 where cheap) and each other method, in floating point alone, a row with its largest difference
@@ -36,6 +41,7 @@ if TYPE_CHECKING:
     from ridegen.mdp import MDP
 
 PROPERTY = 'Pmax=? [ "is_S" U "is_D" ]'
+STEPS_REWARD = 'rewards "steps"\n  true : 1;\nendrewards\n'
 DEFAULT_SIZES = "11,29,99"
 
 
@@ -79,13 +85,14 @@ def work_export(yaml_path: str, model_path: str) -> dict:
     }
 
 
-def work_check(model_path: str, method: str, values_path: str) -> dict:
+def work_check(model_path: str, method: str, values_path: str, text: str) -> dict:
     import numpy as np
 
     from ridegen.check.checker import Options, check_property
     from ridegen.files import read_source
     from ridegen.pctl import parse_property_text
     from ridegen.prism import load_model
+    from ridegen.prism.builder import with_rewards
     from ridegen.prism.flat import build_flat, parse_flat
 
     start = time.perf_counter()
@@ -93,18 +100,21 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
     flat = parse_flat(source)
     parsed = time.perf_counter()
     model = build_flat(flat, 10**8) if flat is not None else None
+    if flat is not None and model is not None and flat.rewards_text is not None:
+        model = with_rewards(source, flat, model, 10**8)
     path = "flat"
     if model is None:
         path = "lark"
         model = load_model(source, max_states=10**8)
     built = time.perf_counter()
     yardstick = _yardstick(model.mdp)
-    prop = parse_property_text(PROPERTY, model)[0]
+    prop = parse_property_text(text, model)[0]
     # auto: ridegen's defaults (exact values where cheap); a named method: its floats alone
     result = check_property(prop, Options(method=method, exact=None if method == "auto" else False))
     done = time.perf_counter()
     assert result.error is None, result.error
-    assert result.reach is not None
+    solved = result.solved
+    assert solved is not None, "the benchmark takes properties without step bounds"
     np.save(values_path, result.values)
     mdp = model.mdp
     return {
@@ -117,11 +127,12 @@ def work_check(model_path: str, method: str, values_path: str) -> dict:
         "solve": done - built,
         "total": done - start,
         "peak_mb": peak_megabytes(),
-        "method": result.reach.method,
-        "precision": str(result.reach.precision),
-        "precision_bound": result.reach.precision.bound,
+        "method": solved.method,
+        "precision": str(solved.precision),
+        "precision_bound": solved.precision.bound,
         "value": result.initial_value,
-        "maybe": int(result.reach.maybe.sum()),
+        "maybe": int(solved.maybe.sum()),
+        "rounds": solved.stats.get("iterations"),
         "yardstick": yardstick,
     }
 
@@ -144,13 +155,13 @@ def _yardstick(mdp: MDP) -> float:
     return best
 
 
-def work_storm(model_path: str, values_path: str) -> dict:
+def work_storm(model_path: str, values_path: str, text: str) -> dict:
     import numpy as np
     import stormpy
 
     start = time.perf_counter()
     program = stormpy.parse_prism_program(model_path)
-    properties = stormpy.parse_properties(PROPERTY, program)
+    properties = stormpy.parse_properties(text, program)
     parsed = time.perf_counter()
     # build_full: all reachable states, as ridegen builds them (with the properties, Storm
     # would stop exploring at states that already decide them).
@@ -184,8 +195,8 @@ def work_storm(model_path: str, values_path: str) -> dict:
 WORKERS = {
     "generate": lambda a: work_generate(int(a[0]), a[1]),
     "export": lambda a: work_export(a[0], a[1]),
-    "check": lambda a: work_check(a[0], a[1], a[2]),
-    "storm": lambda a: work_storm(a[0], a[1]),
+    "check": lambda a: work_check(a[0], a[1], a[2], a[3]),
+    "storm": lambda a: work_storm(a[0], a[1], a[2]),
 }
 
 
@@ -226,9 +237,14 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
         row: dict = {"k": k, "grid": f"{k} x {k + 1}"}
         row["generate"] = run_worker("generate", str(k), str(yaml_path))
         row["export"] = run_worker("export", str(yaml_path), str(model_path))
+        if args.steps_reward and model_path.exists():
+            with model_path.open("a") as model_file:
+                model_file.write(STEPS_REWARD)
         for method in args.methods.split(","):
             values = folder / f"grid{k}.{method}.npy"
-            row[f"check_{method}"] = run_worker("check", str(model_path), method, str(values))
+            row[f"check_{method}"] = run_worker(
+                "check", str(model_path), method, str(values), args.property
+            )
         main = row[f"check_{args.methods.split(',')[0]}"]
         if "error" not in main:
             first = np.load(folder / f"grid{k}.{args.methods.split(',')[0]}.npy")
@@ -240,8 +256,9 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
         if have_storm and states <= args.storm_max_states:
             storm_values = folder / f"grid{k}.storm.npy"
             row["storm"] = run_worker(
-                "storm", str(model_path), str(storm_values), timeout=args.storm_timeout
-            )
+                "storm", str(model_path), str(storm_values), args.property,
+                timeout=args.storm_timeout,
+            )  # fmt: skip
             if "error" not in row["storm"]:
                 theirs = np.load(storm_values)
                 for method in args.methods.split(","):
@@ -356,6 +373,12 @@ def main() -> None:
     parser.add_argument("--sizes", default=DEFAULT_SIZES, help="grid sizes k (k x (k+1) grid)")
     parser.add_argument(
         "--methods", default="auto", help="ridegen methods, comma-separated (first: main table)"
+    )
+    parser.add_argument("--property", default=PROPERTY, help="the property checked")
+    parser.add_argument(
+        "--steps-reward",
+        action="store_true",
+        help='append a reward structure "steps" (1 a step) to each export',
     )
     parser.add_argument("--no-storm", action="store_true", help="do not run Storm")
     parser.add_argument("--storm-max-states", type=int, default=100_000)

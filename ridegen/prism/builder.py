@@ -54,7 +54,7 @@ def load_model(
         flat = parse_flat(source)
         model = build_flat(flat, max_states) if flat is not None else None
         if flat is not None and model is not None and flat.rewards_text is not None:
-            model = _with_rewards(source, flat, model, max_states)
+            model = with_rewards(source, flat, model, max_states)
         if model is not None:
             return model
     tree = parse_model(source)
@@ -71,7 +71,7 @@ def load_model(
         raise located(source, e) from None
 
 
-def _with_rewards(
+def with_rewards(
     source: SourceText, flat: FlatModel, model: Model, max_states: int
 ) -> Model | None:
     """The flat model with the reward structures after it, read by lark from a text of their
