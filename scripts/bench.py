@@ -92,16 +92,14 @@ def work_check(model_path: str, method: str, values_path: str, text: str) -> dic
     from ridegen.files import read_source
     from ridegen.pctl import parse_property_text
     from ridegen.prism import load_model
-    from ridegen.prism.builder import with_rewards
-    from ridegen.prism.flat import build_flat, parse_flat
+    from ridegen.prism.builder import build_fast
+    from ridegen.prism.flat import parse_flat
 
     start = time.perf_counter()
     source = read_source(model_path)
     flat = parse_flat(source)
     parsed = time.perf_counter()
-    model = build_flat(flat, 10**8) if flat is not None else None
-    if flat is not None and model is not None and flat.rewards_text is not None:
-        model = with_rewards(source, flat, model, 10**8)
+    model = build_fast(source, flat, 10**8) if flat is not None else None
     path = "flat"
     if model is None:
         path = "lark"

@@ -52,9 +52,7 @@ def load_model(
     """
     if fast_path and not constants:
         flat = parse_flat(source)
-        model = build_flat(flat, max_states) if flat is not None else None
-        if flat is not None and model is not None and flat.rewards_text is not None:
-            model = with_rewards(source, flat, model, max_states)
+        model = build_fast(source, flat, max_states) if flat is not None else None
         if model is not None:
             return model
     tree = parse_model(source)
@@ -71,7 +69,16 @@ def load_model(
         raise located(source, e) from None
 
 
-def with_rewards(
+def build_fast(source: SourceText, flat: FlatModel, max_states: int) -> Model | None:
+    """The model of a parsed flat export, with the reward structures after it; None where
+    the general path must read the text."""
+    model = build_flat(flat, max_states)
+    if model is not None and flat.rewards_text is not None:
+        model = _with_rewards(source, flat, model, max_states)
+    return model
+
+
+def _with_rewards(
     source: SourceText, flat: FlatModel, model: Model, max_states: int
 ) -> Model | None:
     """The flat model with the reward structures after it, read by lark from a text of their
