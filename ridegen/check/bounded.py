@@ -217,15 +217,14 @@ def floating_induction(induction: Induction) -> BoundedResult:
         rounding = relative[stepping_choice] * q[stepping_choice]
         step_error = float(np.max(rounding, initial=0.0)) * (1 + 8 * ROUNDING)
         last = step == steps - 1 or np.array_equal(following, x)
+        x = following
         if last:  # this step and every one after it repeat this rounding
             error = _after(error, step_error, kept, steps - step)
             first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
             if step < steps - 1:
                 fixed_after = step
-            x = following
             break
         error = kept * error + step_error
-        x = following
     statement = f"{steps} steps in floating point{_fixed(fixed_after)}"
     statement += (
         f"; error <= {error:.1e} (each step's rounding and the doubles' distance from the "
@@ -300,13 +299,12 @@ def exact_induction(
         best = reduce.reduceat(q, starts) if mdp.n_choices else q[:0]
         following = np.where(stepping, best, fixed * power)
         last = step == steps - 1 or bool(np.all(following == n * scale))
+        n = following
         if last:
             first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
             if step < steps - 1:
                 fixed_after = step
-            n = following
             break
-        n = following
     values = [Fraction(int(v), unit * power) for v in n.tolist()]
     statement = f"exact: rational arithmetic over {steps} steps"
     precision = Precision("exact", 0.0, statement + _fixed(fixed_after))
