@@ -29,3 +29,17 @@ def unique_counts(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first[1:] = ordered[1:] != ordered[:-1]
     starts = np.flatnonzero(first)
     return ordered[starts], np.diff(np.append(starts, len(ordered)))
+
+
+def first_in_groups(mask: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per group of consecutive entries (group i is ``starts[i]:starts[i + 1]``), the index of
+    its first entry with ``mask`` set, or -1 (empty groups too, where ``reduceat`` alone would
+    read the next group's first entry)."""
+    n = len(mask)
+    groups = len(starts) - 1
+    if groups <= 0:
+        return np.zeros(0, dtype=np.int64)
+    index = np.append(np.where(mask, np.arange(n, dtype=np.int64), n), n)
+    first = np.minimum.reduceat(index, starts[:-1])
+    first[np.diff(starts) == 0] = n
+    return np.where(first == n, -1, first)

@@ -1,10 +1,13 @@
-"""The sort-based array operations against numpy's own."""
+"""The sort-based array operations against numpy's own, and the first entry of each group
+against a loop over the groups."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
-from ridegen.arrays import unique, unique_counts
+from ridegen.arrays import first_in_groups, unique, unique_counts
 
 
 def test_unique_keys_as_numpy_gives_them() -> None:
@@ -29,3 +32,15 @@ def test_unique_counts_as_numpy_gives_them() -> None:
         assert np.array_equal(values, expected_values)
         assert np.array_equal(counts, expected_counts)
         assert counts.sum() == len(keys)
+
+
+def test_first_in_groups_is_each_groups_first_marked_entry() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        sizes = rng.integers(0, 4, rng.integers(0, 8))  # empty groups, first and last too
+        starts = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
+        mask = rng.random(int(starts[-1])) < 0.4
+        expected = [
+            next((i for i in range(a, b) if mask[i]), -1) for a, b in itertools.pairwise(starts)
+        ]
+        assert first_in_groups(mask, starts).tolist() == expected

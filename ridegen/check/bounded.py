@@ -32,6 +32,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ridegen.arrays import first_in_groups
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import check_sets
 from ridegen.check.iterate import Precision
@@ -179,17 +180,6 @@ def _solve(
         return result
 
 
-def _first_attaining(mdp: MDP, attaining: np.ndarray, stepping: np.ndarray) -> np.ndarray:
-    """Per state that steps, its first choice with ``attaining`` set; -1 elsewhere."""
-    first = np.full(mdp.n_states, -1, dtype=np.int64)
-    if mdp.n_choices == 0:
-        return first
-    index = np.where(attaining, np.arange(mdp.n_choices), mdp.n_choices)
-    first_attaining = np.minimum.reduceat(index, mdp.choice_start[:-1])
-    first[stepping] = first_attaining[stepping]
-    return first
-
-
 def floating_induction(induction: Induction) -> BoundedResult:
     """The recursion in doubles, with the error bound of the module docstring."""
     mdp, steps, stepping = induction.mdp, induction.steps, induction.stepping
@@ -220,7 +210,8 @@ def floating_induction(induction: Induction) -> BoundedResult:
         x = following
         if last:  # this step and every one after it repeat this rounding
             error = _after(error, step_error, kept, steps - step)
-            first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
+            attaining = first_in_groups(q == best[mdp.choice_state], mdp.choice_start)
+            first = np.where(stepping, attaining, -1)
             if step < steps - 1:
                 fixed_after = step
             break
@@ -301,7 +292,8 @@ def exact_induction(
         last = step == steps - 1 or bool(np.all(following == n * scale))
         n = following
         if last:
-            first = _first_attaining(mdp, q == best[mdp.choice_state], stepping)
+            attaining = first_in_groups(q == best[mdp.choice_state], mdp.choice_start)
+            first = np.where(stepping, attaining, -1)
             if step < steps - 1:
                 fixed_after = step
             break

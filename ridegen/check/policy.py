@@ -28,6 +28,7 @@ from scipy.sparse.csgraph import (
     reverse_cuthill_mckee,
 )
 
+from ridegen.arrays import first_in_groups
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -162,11 +163,7 @@ class MaybeSystem:
 
     def first_row(self, mask: np.ndarray) -> np.ndarray:
         """Per state, the first row with ``mask`` set, or -1."""
-        if self.n_states == 0:
-            return np.zeros(0, dtype=np.int64)
-        index = np.where(mask, np.arange(self.n_rows), self.n_rows)
-        first = np.minimum.reduceat(index, self.row_start[:-1])
-        return np.where(first == self.n_rows, -1, first).astype(np.int64)
+        return first_in_groups(mask, self.row_start)
 
 
 def maybe_system(mdp: MDP, yes: np.ndarray, maybe: np.ndarray) -> MaybeSystem:
@@ -351,9 +348,8 @@ def qualitative_policy(
         open_no = no & phi & ~psi
         if open_no.any():
             staying = np.logical_and.reduceat(no[mdp.transition_target], starts)
-            index = np.where(staying, np.arange(mdp.n_choices), mdp.n_choices)
-            first = np.minimum.reduceat(index, mdp.choice_start[:-1])
-            if np.any(first[open_no] == mdp.n_choices):
+            first = first_in_groups(staying, mdp.choice_start)
+            if np.any(first[open_no] < 0):
                 raise AssertionError("a Prob0E state has no choice staying in Prob0E")
             policy[open_no] = first[open_no]
     return policy
