@@ -173,15 +173,17 @@ class MDP:
             )
         return str(state)
 
-    def all_state_names(self) -> list[str]:
-        """Every state's :meth:`state_name`, in the states' order: each variable's distinct
-        values are shown once (a state at a time took 3 us a variable)."""
+    def state_names_of(self, states: np.ndarray | None = None) -> list[str]:
+        """The :meth:`state_name` of each of ``states`` (every state by default), in that
+        order: each variable's distinct values are shown once (a state at a time took 3 us a
+        variable)."""
+        chosen = np.arange(self.n_states) if states is None else np.asarray(states)
         if self.state_names is not None:
-            return list(self.state_names)
+            return [self.state_names[s] for s in chosen.tolist()]
         if self.state_values is None or not self.variables:
-            return [str(s) for s in range(self.n_states)]
+            return [str(s) for s in chosen.tolist()]
         columns = []
-        for v, column in zip(self.variables, self.state_values.T, strict=True):
+        for v, column in zip(self.variables, self.state_values[chosen].T, strict=True):
             distinct, index = np.unique(column, return_inverse=True)
             shown = np.array([f"{v.name}={v.show(x)}" for x in distinct.tolist()], dtype=object)
             columns.append(shown[index].tolist())

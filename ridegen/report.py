@@ -116,27 +116,32 @@ class PolicyRow:
     note: str
 
 
-def policy_rows(result: PropertyResult) -> list[PolicyRow]:
-    """Every state with its chosen action and its value, in the model's state order."""
+def policy_rows(result: PropertyResult, states: np.ndarray | None = None) -> list[PolicyRow]:
+    """Each of ``states`` (every state by default) with its chosen action and its value, in
+    the model's state order."""
     prop = result.prop
     assert prop.model is not None and result.values is not None
     mdp = prop.model.mdp
+    chosen = np.arange(mdp.n_states) if states is None else np.asarray(states)
     right = prop.right_states
-    names = mdp.all_state_names()
+    names = mdp.state_names_of(chosen)
+    actions = _policy_actions(result, chosen)
     rows = []
-    for state, action in enumerate(_policy_actions(result)):
+    for state, name, action in zip(chosen.tolist(), names, actions, strict=True):
         note = "" if action is not None else _why_no_choice(result, state, right)
-        rows.append(PolicyRow(state, names[state], action, float(result.values[state]), note))
+        rows.append(PolicyRow(state, name, action, float(result.values[state]), note))
     return rows
 
 
-def _policy_actions(result: PropertyResult) -> list[str | None]:
-    """Each state's chosen action (``(unlabelled)`` for an unlabelled command), None where
-    the policy makes no choice, by array operations (10^6 states: a state at a time took
-    seconds)."""
+def _policy_actions(result: PropertyResult, states: np.ndarray | None = None) -> list[str | None]:
+    """The chosen action of each of ``states`` (every state by default; ``(unlabelled)`` for
+    an unlabelled command), None where the policy makes no choice, by array operations (10^6
+    states: a state at a time took seconds)."""
     mdp = result.prop.model.mdp  # type: ignore[union-attr]
-    actions = np.full(mdp.n_states, None, dtype=object)
     choice = _chosen_choices(result)
+    if choice is not None and states is not None:
+        choice = choice[states]
+    actions = np.full(mdp.n_states if states is None else len(states), None, dtype=object)
     if choice is not None:
         chosen = choice >= 0
         labels = np.array([a or "(unlabelled)" for a in mdp.actions], dtype=object)
@@ -389,21 +394,18 @@ def _policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
         return
     mdp = result.prop.model.mdp  # type: ignore[union-attr]
     found = route(result)
-    rows = policy_rows(result)
     if policy_mode == "auto" and mdp.n_states > POLICY_ROWS_ALL and result.bounded is not None:
         steps = result.bounded.steps
-        reached = _reachable_within(mdp, steps)
-        shown = [row for row in rows if reached[row.state]]
+        listed = np.flatnonzero(_reachable_within(mdp, steps))
         scope = f"states reachable from the initial state within {steps} steps"
     elif policy_mode == "auto" and mdp.n_states > POLICY_ROWS_ALL:
-        reached = _reachable_under_policy(result)
-        shown = [row for row in rows if reached[row.state]]
+        listed = np.flatnonzero(_reachable_under_policy(result))
         scope = "states reachable under the policy from the initial state"
     else:
-        shown = rows
+        listed = np.arange(mdp.n_states)
         scope = "all states"
-    omitted = max(0, len(shown) - POLICY_ROWS_MAX)
-    shown = shown[:POLICY_ROWS_MAX]
+    omitted = max(0, len(listed) - POLICY_ROWS_MAX)
+    shown = policy_rows(result, listed[:POLICY_ROWS_MAX])
     direction = "maximising" if result.prop.direction == "max" else "minimising"
     yield ""
     found_witness = witness(result)
@@ -566,7 +568,7 @@ def json_report(model: Model, model_name: str, results: list[PropertyResult]) ->
             "transitions": mdp.n_transitions,
             "initial_state": mdp.initial_state,
             "exact_probabilities": mdp.exact is not None,
-            "state_names": mdp.all_state_names(),
+            "state_names": mdp.state_names_of(),
             "warnings": list(model.warnings),
         },
         "properties": [_json_property(result) for result in results],
@@ -650,7 +652,7 @@ def json_numbers(values: np.ndarray) -> list[float | str]:
 
 def _json_policy(result: PropertyResult, values: list[float | str]) -> list[dict]:
     """The rows of :func:`policy_rows` without their notes (which cost a look per state)."""
-    names = result.prop.model.mdp.all_state_names()  # type: ignore[union-attr]
+    names = result.prop.model.mdp.state_names_of()  # type: ignore[union-attr]
     return [
         {"state": name, "action": action, "value": value}
         for name, action, value in zip(names, _policy_actions(result), values, strict=True)

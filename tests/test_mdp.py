@@ -424,9 +424,9 @@ def test_one_common_multiple_where_it_fits() -> None:
     assert mdp_module._common_multiple(np.array([2**21]), 1) is None
 
 
-def test_all_state_names_are_each_states_name() -> None:
-    """Names at once, as one state at a time gives them: region names, valuations of
-    integer (negative too) and Boolean variables, numbers."""
+def test_state_names_of_are_each_states_name() -> None:
+    """Names at once, of all states or of some, as one state at a time gives them: region
+    names, valuations of integer (negative too) and Boolean variables, numbers."""
     text = """mdp
 module m
   x : [-2..2] init -2;
@@ -436,10 +436,14 @@ module m
 endmodule
 """
     mdp = load_model(SourceText(text, "names.nm")).mdp
-    names = mdp.all_state_names()
+    names = mdp.state_names_of()
     assert names == [mdp.state_name(s) for s in range(mdp.n_states)]
     assert "(x=-2,b=false)" in names and "(x=2,b=true)" in names
     named = replace(mdp, state_names=[f"r{s}" for s in range(mdp.n_states)])
-    assert named.all_state_names() == [f"r{s}" for s in range(mdp.n_states)]
+    assert named.state_names_of() == [f"r{s}" for s in range(mdp.n_states)]
     bare = replace(mdp, state_values=None, variables=())
-    assert bare.all_state_names() == [str(s) for s in range(mdp.n_states)]
+    assert bare.state_names_of() == [str(s) for s in range(mdp.n_states)]
+    some = np.array([7, 0, 3])
+    for each in (mdp, named, bare):
+        assert each.state_names_of(some) == [each.state_name(s) for s in some.tolist()]
+        assert each.state_names_of(some[:0]) == []
