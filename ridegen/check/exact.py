@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import breadth_first_order, reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
 from ridegen.check.iterate import Precision
-from ridegen.check.policy import MaybeSystem
+from ridegen.check.policy import LU_OPTIONS, MaybeSystem
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -550,7 +550,7 @@ def lift(chain: IntegerChain, budget: Budget, progress: Progress) -> ChainValues
     if largest >= DOUBLE_ROOM:
         raise LiftingStalled(f"numbers of {largest.bit_length()} bits are beyond doubles")
     try:
-        factors = splu(chain.float_matrix)
+        factors = splu(chain.float_matrix, **LU_OPTIONS)
     except RuntimeError as e:  # exactly singular in doubles
         raise LiftingStalled(str(e)) from e
     budget.charge_bits(8 * (factors.L.nnz + factors.U.nnz))

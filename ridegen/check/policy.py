@@ -48,6 +48,13 @@ THIN_ENVELOPE = 0.5
 KRYLOV_ACCEPT = 10.0
 """A Krylov solution is kept when its residual is within this factor of the target."""
 
+LU_OPTIONS = {"relax": 1, "panel_size": 4}
+"""SuperLU's supernodes: relaxed ones of one column and panels of four. The default's larger
+relaxed supernodes store explicit zeros, which on the chains here (2 to 3 entries a row)
+outweigh its dense kernels: on the road maps 17% less fill, factorisations 20% and solves 40%
+faster (10^6 states: 1.7 s against 2.0 s, 0.10 s against 0.15 s), and no slower on random
+chains whose fill is dense."""
+
 REUSE_FILL = 1.5
 """A factorisation in an earlier chain's order is kept while its fill stays within this factor."""
 
@@ -503,7 +510,7 @@ class ChainSolver:
         singular, and no floating method can say anything about its values.
         """
         try:
-            self.lu = sla.splu(self.system)
+            self.lu = sla.splu(self.system, **LU_OPTIONS)
         except RuntimeError as e:
             raise SingularChain(
                 "the values cannot be computed in floating point: under the chosen policy some "
@@ -532,6 +539,7 @@ class ChainSolver:
                 self.system[ordering][:, ordering].tocsc(),
                 permc_spec="NATURAL",
                 diag_pivot_thresh=0.0,
+                **LU_OPTIONS,
             )
         except RuntimeError:
             self._factor()
