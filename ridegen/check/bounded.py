@@ -32,7 +32,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from ridegen.arrays import first_in_groups
+from ridegen.arrays import GroupReduction, first_in_groups
 from ridegen.check import exact as exact_solver
 from ridegen.check.graph import check_sets
 from ridegen.check.iterate import Precision
@@ -184,7 +184,7 @@ def floating_induction(induction: Induction) -> BoundedResult:
     """The recursion in doubles, with the error bound of the module docstring."""
     mdp, steps, stepping = induction.mdp, induction.steps, induction.stepping
     reduce = np.maximum if induction.maximize else np.minimum
-    starts = mdp.choice_start[:-1]
+    choices_of_states = GroupReduction(mdp.choice_start)
     constants = induction.constants
     data = model_data_error(mdp, np.arange(mdp.n_choices))
     # per choice, relative to its value: the rounding of its sum, and the doubles' distance
@@ -202,7 +202,7 @@ def floating_induction(induction: Induction) -> BoundedResult:
     for step in range(steps):
         progress.report(f"step {step + 1} of {steps}")
         q = constants + mdp.matrix @ x
-        best = reduce.reduceat(q, starts)
+        best = choices_of_states.reduce(reduce, q)
         following = np.where(stepping, best, induction.start)
         rounding = relative[stepping_choice] * q[stepping_choice]
         step_error = float(np.max(rounding, initial=0.0)) * (1 + 8 * ROUNDING)
@@ -273,7 +273,7 @@ def exact_induction(
     gamma = np.array([v.numerator * (unit // v.denominator) for v in constants], dtype=object)
     fixed = numerators.copy()  # the states that do not step keep x_0: N_0 L^i
     reduce = np.maximum if induction.maximize else np.minimum
-    starts = mdp.choice_start[:-1]
+    choices_of_states = GroupReduction(mdp.choice_start)
     targets = mdp.transition_target
     n = numerators
     power = 1  # L^i
@@ -287,7 +287,7 @@ def exact_induction(
             progress.report(f"step {step + 1} of {steps} (numerators of {bits} bits)")
         power *= scale
         q = gamma * power + exact_solver.integer_row_sums(mdp.transition_start, targets, weights, n)
-        best = reduce.reduceat(q, starts) if mdp.n_choices else q[:0]
+        best = choices_of_states.reduce(reduce, q)
         following = np.where(stepping, best, fixed * power)
         last = step == steps - 1 or bool(np.all(following == n * scale))
         n = following

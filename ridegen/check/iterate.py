@@ -2,7 +2,7 @@
 
 All three work on a :class:`~ridegen.check.policy.MaybeSystem` and return a :class:`Solution`:
 values over the maybe states, a policy (one row per maybe state) and an honest
-:class:`Precision`. Each iteration is a sparse matrix-vector product and a ``reduceat`` over
+:class:`Precision`. Each iteration is a sparse matrix-vector product and a reduction over
 the rows of each state, so the cost per iteration is linear in the transitions.
 
 - Value iteration (Jacobi, from 0) gives lower bounds; its stopping rule estimates the error
@@ -237,17 +237,15 @@ def interval_iteration(
     k = work.n_states
     bounds = np.zeros((k, 2))
     bounds[:, 1] = 1.0
-    reduce = np.maximum if maximize else np.minimum
     gap = 1.0 if k else 0.0
     iterations = 0
     constant = work.to_yes[:, None]
-    starts = work.row_start[:-1]
     rate = _Rate()
     target = epsilon / 4
     guesses = 0
     while gap > epsilon and iterations < max_iterations:
         iterations += 1
-        step = reduce.reduceat(work.matrix @ bounds + constant, starts, axis=0)
+        step = work.best(work.matrix @ bounds + constant, maximize)
         change = float((step[:, 0] - bounds[:, 0]).max(initial=0.0))
         np.maximum(bounds[:, 0], step[:, 0], out=bounds[:, 0])
         np.minimum(bounds[:, 1], step[:, 1], out=bounds[:, 1])
@@ -532,7 +530,7 @@ def sure_switch(
     """Each state with a surely improving row takes its best such row (a classic switch)."""
     sign = 1.0 if maximize else -1.0
     score = np.where(improving, sign * q, -np.inf)
-    best = np.maximum.reduceat(score, system.row_start[:-1])
+    best = system.best(score, True)
     states = best > -np.inf
     chosen = system.first_row(improving & (score == best[system.row_state]))
     return np.where(states, chosen, rows)

@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import (
     reverse_cuthill_mckee,
 )
 
-from ridegen.arrays import first_in_groups
+from ridegen.arrays import GroupReduction, first_in_groups
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -159,10 +159,14 @@ class MaybeSystem:
         """One Bellman step per row: ``sum_j p_j x_j + p_yes``."""
         return self.matrix @ x + self.to_yes
 
+    @cached_property
+    def rows_of_states(self) -> GroupReduction:
+        """Reductions over each state's rows."""
+        return GroupReduction(self.row_start)
+
     def best(self, q: np.ndarray, maximize: bool) -> np.ndarray:
-        """The best row value of each state."""
-        reduce = np.maximum if maximize else np.minimum
-        return reduce.reduceat(q, self.row_start[:-1]) if self.n_states else q[:0]
+        """The best row value of each state (per column, for a row x column ``q``)."""
+        return self.rows_of_states.reduce(np.maximum if maximize else np.minimum, q)
 
     def chain(self, rows: np.ndarray) -> tuple[sp.csr_array, np.ndarray]:
         """The policy's chain over Q?: its matrix (maybe x maybe) and probabilities into Qyes."""
@@ -283,7 +287,7 @@ def most_probable_policy(system: MaybeSystem, allowed: np.ndarray | None = None)
     score = np.where(direct & (predecessor[system.row_state] == k), system.to_yes, 0.0)
     towards = entries & (matrix.indices == predecessor[system.row_state[entry_row]])
     np.maximum.at(score, entry_row[towards], matrix.data[towards])
-    best = np.maximum.reduceat(score, system.row_start[:-1])
+    best = system.best(score, True)
     rows = system.first_row((score > 0) & (score == best[system.row_state]))
     rows[predecessor < 0] = -1
     return rows
