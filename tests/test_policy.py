@@ -469,6 +469,20 @@ def test_solver_drops_an_order_that_fills_in() -> None:
     np.testing.assert_allclose(x, ChainSolver(scrambled).solve(rhs)[0], rtol=0, atol=1e-13)
 
 
+def test_added_entries_count_the_new_patterns_entries_missing_from_the_old() -> None:
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        k = int(rng.integers(1, 30))
+        new = sp.random_array((k, k), density=0.2, rng=rng, format="csr")
+        old = sp.random_array((k, k), density=float(rng.choice([0.0, 0.2])), rng=rng, format="csr")
+        rows = np.flatnonzero(rng.random(k) < 0.5)
+        pattern = {(r, c) for r, c in zip(*old.nonzero(), strict=True)}
+        expected = sum(
+            (r, c) not in pattern for r, c in zip(*new.nonzero(), strict=True) if r in set(rows)
+        )
+        assert added_entries(new, old, rows) == expected
+
+
 def test_an_order_is_tried_only_where_the_pattern_stays(monkeypatch: pytest.MonkeyPatch) -> None:
     """Factorising in the old order costs far more than ordering afresh when the pattern has
     changed (consensus: 4 s against 0.05 s): it is tried only within REUSE_ADDED new entries."""

@@ -446,8 +446,11 @@ def added_entries(new: sp.csr_array, old: sp.csr_array, rows: np.ndarray) -> int
     a, b = new[rows], old[rows]
     width = new.shape[1]
     keys_a = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr)) * width + a.indices
-    keys_b = np.repeat(np.arange(b.shape[0]), np.diff(b.indptr)) * width + b.indices
-    return int(np.count_nonzero(~np.isin(keys_a, keys_b)))
+    keys_b = np.sort(np.repeat(np.arange(b.shape[0]), np.diff(b.indptr)) * width + b.indices)
+    if not len(keys_b):
+        return len(keys_a)
+    at = np.minimum(np.searchsorted(keys_b, keys_a), len(keys_b) - 1)
+    return int(np.count_nonzero(keys_b[at] != keys_a))
 
 
 class ChainSolver:
