@@ -51,9 +51,9 @@ KRYLOV_ACCEPT = 10.0
 LU_OPTIONS = {"relax": 1, "panel_size": 4}
 """SuperLU's supernodes: relaxed ones of one column and panels of four. The default's larger
 relaxed supernodes store explicit zeros, which on the chains here (2 to 3 entries a row)
-outweigh its dense kernels: on the road maps 17% less fill, factorisations 20% and solves 40%
-faster (10^6 states: 1.7 s against 2.0 s, 0.10 s against 0.15 s), and no slower on random
-chains whose fill is dense."""
+outweigh its dense kernels: on the road maps 17-23% less fill, factorisations 20% and solves
+35-45% faster (10^6 states: 1.7 s against 2.0 s, 0.10 s against 0.15 s), and no slower on
+random chains whose fill is dense."""
 
 REUSE_FILL = 1.5
 """A factorisation in an earlier chain's order is kept while its fill stays within this factor."""
