@@ -116,18 +116,16 @@ class PolicyRow:
     note: str
 
 
-def policy_rows(result: PropertyResult, states: np.ndarray | None = None) -> list[PolicyRow]:
-    """Each of ``states`` (every state by default) with its chosen action and its value, in
-    the model's state order."""
+def policy_rows(result: PropertyResult, states: np.ndarray) -> list[PolicyRow]:
+    """Each of ``states`` with its chosen action and its value."""
     prop = result.prop
     assert prop.model is not None and result.values is not None
     mdp = prop.model.mdp
-    chosen = np.arange(mdp.n_states) if states is None else np.asarray(states)
     right = prop.right_states
-    names = mdp.state_names_of(chosen)
-    actions = _policy_actions(result, chosen)
+    names = mdp.state_names_of(states)
+    actions = _policy_actions(result, states)
     rows = []
-    for state, name, action in zip(chosen.tolist(), names, actions, strict=True):
+    for state, name, action in zip(states.tolist(), names, actions, strict=True):
         note = "" if action is not None else _why_no_choice(result, state, right)
         rows.append(PolicyRow(state, name, action, float(result.values[state]), note))
     return rows
