@@ -557,6 +557,7 @@ def _nested(first: object) -> bool:
 
 def json_report(model: Model, model_name: str, results: list[PropertyResult]) -> dict:
     mdp = model.mdp
+    names = mdp.state_names_of()
     return {
         "ridegen": __version__,
         "model": {
@@ -566,14 +567,15 @@ def json_report(model: Model, model_name: str, results: list[PropertyResult]) ->
             "transitions": mdp.n_transitions,
             "initial_state": mdp.initial_state,
             "exact_probabilities": mdp.exact is not None,
-            "state_names": mdp.state_names_of(),
+            "state_names": names,
             "warnings": list(model.warnings),
         },
-        "properties": [_json_property(result) for result in results],
+        "properties": [_json_property(result, names) for result in results],
     }
 
 
-def _json_property(result: PropertyResult) -> dict:
+def _json_property(result: PropertyResult, names: list[str]) -> dict:
+    """One property's entry; ``names`` are the model's state names, worked out once."""
     prop = result.prop
     entry: dict = {
         "name": prop.name,
@@ -628,7 +630,7 @@ def _json_property(result: PropertyResult) -> dict:
             "description": found_witness.sentence(),
         }  # fmt: skip
     if _chosen_choices(result) is not None:
-        entry["policy"] = _json_policy(result, entry["values"])
+        entry["policy"] = _json_policy(result, names, entry["values"])
         found = route(result)
         if found is not None:
             entry["route"] = [prop.model.mdp.state_name(s) for s in found[0]]  # type: ignore[union-attr]
@@ -648,9 +650,8 @@ def json_numbers(values: np.ndarray) -> list[float | str]:
     return numbers
 
 
-def _json_policy(result: PropertyResult, values: list[float | str]) -> list[dict]:
+def _json_policy(result: PropertyResult, names: list[str], values: list[float | str]) -> list[dict]:
     """The rows of :func:`policy_rows` without their notes (which cost a look per state)."""
-    names = result.prop.model.mdp.state_names_of()  # type: ignore[union-attr]
     return [
         {"state": name, "action": action, "value": value}
         for name, action, value in zip(names, _policy_actions(result), values, strict=True)
