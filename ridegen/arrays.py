@@ -1,6 +1,11 @@
-"""Array operations that numpy has, done by sorting: numpy 2.3+ hashes int64 keys in
-``np.unique``, 10-30 times slower than sorting them (3 million keys: 1.4 s against 0.04 s),
-and the builder and the graph algorithms call it on millions of keys."""
+"""Array operations that numpy has, done faster for ridegen's arrays.
+
+- ``unique`` by sorting: numpy 2.3+ hashes int64 keys in ``np.unique``, 10-30 times slower
+  than sorting them (3 million keys: 1.4 s against 0.04 s), and the builder and the graph
+  algorithms call it on millions of keys;
+- reductions over groups of consecutive entries (a state's choices, a choice's transitions):
+  the first entry of each group with a mask set, and ``ufunc.reduceat`` column by column.
+"""
 
 from __future__ import annotations
 
