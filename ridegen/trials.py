@@ -21,7 +21,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from ridegen.numbers import unreadable
+from ridegen.numbers import MAX_DIGITS, unreadable
 
 Counts = dict[tuple[str, str], dict[str, dict[str, int]]]
 
@@ -78,7 +78,7 @@ def scan_trials(text: str) -> ScannedTrials | None:
         if controllers is None or name in controllers or well_formed(inner) is None:
             return None
         found = counted(inner)
-        if any(unreadable(n) is not None for _, n in found):
+        if len(inner) > MAX_DIGITS and any(unreadable(n) is not None for _, n in found):
             return None  # the general reader says which and where
         counts = {name_of(outcome, outcome): int(n) for outcome, n in found}
         if len(counts) != len(found):

@@ -61,6 +61,9 @@ def test_generated_grids_take_the_fast_path(rows: int, cols: int) -> None:
         ("    GoRight: {R3: 425", "    GoRight: {R3: 425}#x\n    GoUp: {R3: 425"),
         ("trials:\n", "trials:\n  R1-I2: {}\n"),
         ("trials:\n", "trials:\n\t\n"),
+        ("{R3: 425, R6: 39", "{R3: " + "9" * 1001 + ", R6: 39"),  # beyond MAX_DIGITS
+        ("{R3: 425, R6: 39", "{R3: " + "0" * 995 + "425, R6: 39"),  # long, within them
+        ("{R3: 425, R6: 39", "{R3: " + "0" * 1000 + "425, R6: 39"),  # 1003 digits
     ],
 )  # fmt: skip
 def test_edits_get_the_yaml_paths_answer(old: str, new: str) -> None:
