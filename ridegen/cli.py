@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 internal error (or a disagreement, for ``diff``), 2 bad
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import traceback
@@ -61,6 +62,19 @@ class RidegenGroup(click.Group):
         if standalone_mode:
             sys.exit(code)
         return code
+
+
+class OpenUnitInterval(click.FloatRange):
+    """0 < x < 1, NaN refused (it passes FloatRange's comparisons)."""
+
+    def __init__(self) -> None:
+        super().__init__(min=0, max=1, min_open=True, max_open=True)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if math.isnan(number):
+            self.fail(f"{value} is not in the range 0<x<1.", param, ctx)
+        return number
 
 
 @click.group(cls=RidegenGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -145,7 +159,7 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
         ),
         click.option(
             "--epsilon",
-            type=click.FloatRange(min=0, max=1, min_open=True, max_open=True),
+            type=OpenUnitInterval(),
             default=1e-10,
             show_default=True,
             help="Target absolute precision of the iterative methods.",

@@ -210,9 +210,12 @@ def check_files(
     runs: list[Run] = []
     experiment = parse_constants(constants)
     several = any(len(v) > 1 for v in experiment.values())
+    policy_options = [o for o in ("--export-strategy", "--dot") if outputs[o] is not None]
     for values in combinations(experiment):
         model, properties = build_run(load, sources, values)
         chosen = select(properties, wanted)
+        for option in policy_options:
+            _refuse_early(option, several, chosen)
         if several and not to_stdout:
             shown = ", ".join(f"{k}={v}" for k, v in values.items())
             click.echo(f"Constants: {shown}")
@@ -250,18 +253,35 @@ def _json_runs(runs: list[Run], model_file: str) -> dict:
     }
 
 
+def _refuse_early(option: str, several: bool, chosen: list[Property]) -> None:
+    """Refuse a policy output that cannot be written before checking anything."""
+    if several:
+        raise _one_run_error(option)
+    found = sum(prop.has_policy for prop in chosen)
+    if found != 1:
+        raise _one_property_error(option, found)
+
+
 def _one_policy(runs: list[Run], option: str) -> PropertyResult:
     """The one result whose policy ``option`` writes (one run, one property with a policy)."""
     if len(runs) != 1:
-        raise RidegenError(f"{option} needs one run: give each constant one value")
+        raise _one_run_error(option)
     with_policy = [r for r in runs[0].results if r.policy is not None]
-    if len(with_policy) != 1:
-        found = len(with_policy)
-        raise RidegenError(
-            f"{option} needs exactly one property with a policy, found {found}",
-            hint="choose it with --property NAME or --property N",
-        )
+    if len(with_policy) != 1:  # its property could not be checked
+        raise _one_property_error(option, len(with_policy))
     return with_policy[0]
+
+
+def _one_run_error(option: str) -> RidegenError:
+    return RidegenError(f"{option} needs one run: give each constant one value")
+
+
+def _one_property_error(option: str, found: int) -> RidegenError:
+    return RidegenError(
+        f"{option} needs exactly one property with a policy, found {found}",
+        hint="choose it with --property NAME or --property N (step-bounded properties have "
+        "no stationary policy)",
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -423,6 +423,36 @@ def test_policy_picture_errors(tmp_path: Path) -> None:
     # larger policies are drawn around their route: tests/test_report.py
 
 
+def test_policy_outputs_that_cannot_be_written_are_refused_before_checking(
+    tmp_path: Path,
+) -> None:
+    fig3 = str(MODELS / "fig3.nm")
+    both = ["--prop", 'Pmax=? [ F "is_R2" ]', "--prop", 'Pmin=? [ F "is_R2" ]']
+    stepped = ["--prop", 'Pmax=? [ F "is_R2" ]', "--prop", 'Pmax=? [ F<=3 "is_R2" ]']
+    for props, found in [(both, 2), (stepped[2:], 0)]:
+        for option in ("--export-strategy", "--dot"):
+            json_file = tmp_path / "all.json"
+            code, out, err = run("check", fig3, *props, "--json", str(json_file), option,
+                                 str(tmp_path / "policy"))  # fmt: skip
+            assert code == 2 and f"{option} needs exactly one property with a policy, " in err
+            assert f"found {found}" in err and "Result" not in out
+            assert not json_file.exists() and not (tmp_path / "policy").exists()
+    code, out, _ = run("check", fig3, *stepped, "--export-strategy", str(tmp_path / "s"))
+    assert code == 0 and out.count("Result") == 2 and (tmp_path / "s").exists()
+    constant = tmp_path / "constant.nm"
+    constant.write_text((MODELS / "fig3.nm").read_text() + "const int K;\n")
+    code, out, err = run("check", str(constant), *both[:2], "-c", "K=1:1:2", "--dot",
+                         str(tmp_path / "d"))  # fmt: skip
+    assert code == 2 and "--dot needs one run" in err and "Result" not in out
+    # a property that has a policy but fails in the check: refused after it
+    negative = tmp_path / "negative.nm"
+    negative.write_text((MODELS / "fig3.nm").read_text() + 'rewards "r" true : -1; endrewards\n')
+    code, out, err = run("check", str(negative), "--prop", 'R{"r"}max=? [ F "is_R2" ]',
+                         "--export-strategy", str(tmp_path / "r"))  # fmt: skip
+    assert code == 2 and "negative rewards are not supported" in err
+    assert "--export-strategy needs exactly one property with a policy, found 0" in err
+
+
 def test_policy_picture_to_standard_output_replaces_the_text_report(tmp_path: Path) -> None:
     """A file name with a line break stays inside its comment: it cannot inject DOT."""
     model = tmp_path / "fig\n3 -> s9.nm"
@@ -637,3 +667,26 @@ def test_a_probability_whose_chain_doubles_make_singular_is_solved_exactly(
     assert code == 0 and "Result: 0.5 (exact: 1/2)" in out, (out, err)
     code, out, _ = run("check", str(model), "--prop", prop, "--no-exact")
     assert code == 2 and "which makes the chain singular" in out and "Result:" not in out
+
+
+@pytest.mark.parametrize("epsilon", ["0", "1", "inf", "nan", "NaN", "-1e-3", "x"])
+def test_epsilon_outside_the_open_unit_interval_is_refused(epsilon: str) -> None:
+    code, out, err = run("check", str(MODELS / "fig3.nm"), str(MODELS / "fig3.pctl"),
+                         f"--epsilon={epsilon}")  # fmt: skip
+    assert code == 2 and "Invalid value for '--epsilon'" in err and "Result" not in out
+
+
+def test_epsilon_sets_the_precision_of_interval_iteration() -> None:
+    answers = []
+    for epsilon in ("1e-4", "1e-12"):
+        code, out, _ = run("check", str(MODELS / "ride.nm"), "--prop",
+                           'Pmax=? [ !"is_U" U "is_D" ]', "--method", "ii", "--no-exact",
+                           f"--epsilon={epsilon}")  # fmt: skip
+        found = re.search(r"Result: ([0-9.e+-]+) \(error <= ([0-9.e+-]+)\)", out)
+        assert code == 0 and found is not None, out
+        value, error = float(found.group(1)), float(found.group(2))
+        assert 0 < error <= float(epsilon)
+        answers.append((value, error))
+    (coarse, coarse_error), (fine, fine_error) = answers
+    assert fine_error < 1e-3 * coarse_error  # the coarse run stopped early
+    assert abs(coarse - fine) <= coarse_error + fine_error

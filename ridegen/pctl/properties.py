@@ -89,6 +89,12 @@ class Property:
     model: Model | None = field(default=None, repr=False)
     source: SourceText | None = field(default=None, repr=False)
 
+    @property
+    def has_policy(self) -> bool:
+        """Whether its answer comes with a stationary policy: unbounded until and reachability
+        rewards do; step bounds (a policy per step) and total rewards (refused) do not."""
+        return isinstance(self.path, Until) and self.path.step_bound is None
+
     def error(self, e: RidegenError) -> RidegenError:
         """An error about this property, placed at it in its file where it says nothing else."""
         if e.file is None and e.line is None and self.source is not None:
