@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import sys
 import tempfile
 from collections.abc import Iterator
@@ -73,27 +74,49 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
 
 @contextlib.contextmanager
 def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
-    """A text handle whose content replaces path only when the block completes."""
+    """A text handle whose content replaces path only when the block completes.
+
+    A symbolic link stays and its file is replaced, keeping the file's permissions. A path
+    that is not a regular file (a device such as /dev/null, a named pipe, bash's ``>(...)``)
+    is written in place, as a shell redirection would: replacing it would delete it.
+    """
     if str(path) == "-":
         yield sys.stdout
         sys.stdout.flush()
         return
     target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
     if target.is_dir() or str(path).endswith(("/", os.sep)):
         raise RidegenError(f"cannot write '{path}': it names a folder, not a file")
-    if not directory.is_dir():
-        raise RidegenError(f"cannot write '{target}': folder '{directory}' does not exist")
     try:
-        fd, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+        existing = os.stat(target)
+    except FileNotFoundError:
+        existing = None
+    except OSError as e:
+        raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
+    if existing is not None and not stat.S_ISREG(existing.st_mode):
+        try:
+            special = open(target, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
+        except OSError as e:
+            raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
+        with special:
+            yield special
+        return
+    real = Path(os.path.realpath(target))
+    directory = real.parent
+    if not directory.is_dir():
+        folder = directory if target.is_symlink() else target.parent
+        raise RidegenError(f"cannot write '{target}': folder '{folder}' does not exist")
+    try:
+        fd, temporary = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=directory)
     except OSError as e:
         raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
             yield handle
-        os.chmod(temporary, 0o666 & ~_umask())
+        mode = stat.S_IMODE(existing.st_mode) if existing is not None else 0o666 & ~_umask()
+        os.chmod(temporary, mode)
         try:
-            os.replace(temporary, target)
+            os.replace(temporary, real)
         except OSError as e:
             raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
     except BaseException:

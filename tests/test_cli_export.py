@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import subprocess
 import sys
+import threading
 from fractions import Fraction
 from pathlib import Path
 
@@ -346,3 +348,33 @@ def test_output_folder_is_refused(form: str, tmp_path: Path) -> None:
         code, _, err = run("export", str(MODELS / "fig3.yaml"), "--format", form, "-o", output)
         assert code == 2 and "names a folder" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_symbolic_link_stays_and_its_file_keeps_its_permissions(tmp_path: Path) -> None:
+    (tmp_path / "real").mkdir()
+    real = tmp_path / "real" / "ride.nm"
+    real.write_text("old\n")
+    real.chmod(0o600)
+    link = tmp_path / "ride.nm"
+    link.symlink_to(real)
+    code, _, err = run("export", str(MODELS / "fig3.yaml"), "-o", str(link))
+    assert code == 0, err
+    assert link.is_symlink() and link.resolve() == real.resolve()
+    assert real.read_text() == (MODELS / "fig3.nm").read_text()
+    assert stat.S_IMODE(real.stat().st_mode) == 0o600
+    assert [p.name for p in (tmp_path / "real").iterdir()] == ["ride.nm"]  # no temporary left
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes")
+def test_a_named_pipe_is_written_in_place_not_replaced(tmp_path: Path) -> None:
+    """As for a device (/dev/null) or bash's >(...): replacing it would delete it."""
+    pipe = tmp_path / "pipe"
+    os.mkfifo(pipe)
+    received: list[str] = []
+    reader = threading.Thread(target=lambda: received.append(pipe.read_text()), daemon=True)
+    reader.start()
+    code, _, err = run("export", str(MODELS / "fig3.yaml"), "-o", str(pipe))
+    reader.join(timeout=60)
+    assert code == 0, err
+    assert stat.S_ISFIFO(pipe.stat().st_mode)
+    assert received == [(MODELS / "fig3.nm").read_text()]
