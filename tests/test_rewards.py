@@ -190,6 +190,60 @@ def test_rmin_starts_from_a_policy_doubles_can_solve(tmp_path: Path) -> None:
     assert model.mdp.action_of(int(result.reward.policy[6])) == "fast"
 
 
+# Where x2=0 nothing is paid, and at x0=0 or x1=0 the robot may wait for ever (the unlabelled
+# [] and the [d] that needs x0>=1): those states' values are 0 in exact numbers, about 1e-15
+# in the solve. Found by a differential fuzz against Storm.
+ROUNDING_GAIN = """mdp
+module M0
+  x0 : [0..1] init 0;
+  [b] x0<1 & mod(x0,2)=0 -> 1/2:(x0'=min(x0+1,1)) + 1/2:(x0'=0);
+endmodule
+module M1
+  x1 : [0..2] init 1;
+  [c] x1<2 -> 1/3:(x1'=min(x1+1,2)) + 1/3:(x1'=max(x1-1,0)) + 1/3:true;
+  [] x1<2 -> true;
+  [d] x1>=1 & x1<2 & x0>=1 -> 1/2:(x1'=min(x1+1,2)) + 1/2:(x1'=max(x1-1,0));
+endmodule
+module M2
+  x2 : [0..3] init 1;
+  [a] x2>=1 & x2<3 -> 1/2:(x2'=min(x2+1,3)) + 1/2:(x2'=max(x2-1,0));
+endmodule
+label "goal" = x1=2 & x0>0;
+rewards "r"
+  x2>0 : 2;
+endrewards
+"""
+
+
+def test_rmin_gains_within_rounding_do_not_switch_into_a_free_loop(tmp_path: Path) -> None:
+    """The classic switch took a "gain" of 6e-16 at a state worth 1e-15 (0 in exact numbers):
+    a free loop that never reaches the goal, whose chain is singular ("cannot be computed in
+    floating point"). The states that would lose the goal keep their rows."""
+    path = tmp_path / "rounding.nm"
+    path.write_text(ROUNDING_GAIN)
+    model = load_model(read_source(path))
+    text = 'R{"r"}min=? [ F "goal" ]'
+    result = check_property(parse_property_text(text, model)[0], Options(exact=False))
+    assert result.error is None, result.error
+    assert result.reward is not None and result.values is not None
+    bound = result.reward.precision.bound
+    assert result.reward.precision.kind == "verified" and bound < 1e-9
+    theirs = storm_values_by_valuation(path, text, exact=True)
+    like = next(iter(theirs))
+    names = [v.name for v in model.mdp.variables]
+    for state in range(model.mdp.n_states):
+        expected = theirs[valuation_key(names, model.mdp.state_values[state].tolist(), like)]
+        assert abs(Fraction(float(result.values[state])) - expected) <= bound, state
+    assert Fraction(float(result.values[model.mdp.initial_state])) == pytest.approx(
+        Fraction(26, 3), abs=1e-12
+    )
+    state_rewards, action_rewards = model.rewards["r"]
+    attained = policy_reward_values(model.mdp, state_rewards, action_rewards,
+                                    result.reward.target, result.reward.policy)  # fmt: skip
+    finite = np.isfinite(result.values)
+    np.testing.assert_allclose(attained[finite], result.values[finite], rtol=1e-9)
+
+
 def test_huge_step_bounds_stop_at_the_fixed_point() -> None:
     """C<=10^12 and I=10^12 on wait-or-go (reward 1 per step at s0, state reward 1 at s1): the
     values stop changing in doubles (Rmin C: 1 + 1/2 + ... = 2, Rmax I: 1 - 2^-k = 1), so the

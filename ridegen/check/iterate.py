@@ -338,9 +338,7 @@ def _improved(
             tied = sign * (q_ahead - best_ahead) >= -slack
         candidate = np.where(tied[rows], rows, system.first_row(q_ahead == best_ahead))
         if maximize != rewards:
-            reaching = system
-            if rewards:  # a row leaves Q? for the target, or for infinity (never tied for Rmin)
-                reaching = replace(system, to_yes=(~system.closed).astype(np.float64))
+            reaching = _reaching(system, rewards)
             proper = reaching_yes(reaching, candidate)
             if not proper.all():
                 candidate = np.where(proper, candidate, attractor(reaching, tied, proper))
@@ -349,7 +347,21 @@ def _improved(
     attaining = sign * (q - best[system.row_state]) >= 0.0
     switched = rows.copy()
     switched[improve] = system.first_row(attaining)[improve]
+    if maximize != rewards:
+        # A gain within the solve's rounding (values of 1e-15 where the truth is 0) may switch
+        # into a loop that misses the target. The states that would no longer reach it keep
+        # their rows: the previous policy reached it from them, and the other states' paths
+        # never pass through them, so the policy stays proper.
+        switched = np.where(reaching_yes(_reaching(system, rewards), switched), switched, rows)
     return switched
+
+
+def _reaching(system: MaybeSystem, rewards: bool) -> MaybeSystem:
+    """The system whose rows reach "yes" where they may leave Q?: for rewards a row leaves for
+    the target or for infinity (never a minimum's choice)."""
+    if not rewards:
+        return system
+    return replace(system, to_yes=(~system.closed).astype(np.float64))
 
 
 def policy_iteration_statement(

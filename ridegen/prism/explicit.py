@@ -239,7 +239,7 @@ class _Reader:
         if bad.any():
             c = int(np.argmax(bad))
             raise self.transitions.error(
-                f"the probabilities of this choice sum to {sums[c]!r}, not 1",
+                f"the probabilities of this choice sum to {float(sums[c])!r}, not 1",
                 int(lines[starts[c]]),
                 1,
             )
