@@ -72,6 +72,31 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
         handle.write(text)
 
 
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """Refuse an output that :func:`open_atomic` would refuse, before the work that fills it."""
+    if str(path) != "-":
+        _destination(path)
+
+
+def _destination(path: str | os.PathLike[str]) -> tuple[Path, os.stat_result | None]:
+    """The path, and what exists there (None if nothing); a folder or a missing one refused."""
+    target = Path(path)
+    if target.is_dir() or str(path).endswith(("/", os.sep)):
+        raise RidegenError(f"cannot write '{path}': it names a folder, not a file")
+    try:
+        existing = os.stat(target)
+    except FileNotFoundError:
+        existing = None
+    except OSError as e:
+        raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
+    if existing is None or stat.S_ISREG(existing.st_mode):
+        directory = Path(os.path.realpath(target)).parent
+        if not directory.is_dir():
+            folder = directory if target.is_symlink() else target.parent
+            raise RidegenError(f"cannot write '{target}': folder '{folder}' does not exist")
+    return target, existing
+
+
 @contextlib.contextmanager
 def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
     """A text handle whose content replaces path only when the block completes.
@@ -84,15 +109,7 @@ def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
         yield sys.stdout
         sys.stdout.flush()
         return
-    target = Path(path)
-    if target.is_dir() or str(path).endswith(("/", os.sep)):
-        raise RidegenError(f"cannot write '{path}': it names a folder, not a file")
-    try:
-        existing = os.stat(target)
-    except FileNotFoundError:
-        existing = None
-    except OSError as e:
-        raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
+    target, existing = _destination(path)
     if existing is not None and not stat.S_ISREG(existing.st_mode):
         try:
             special = open(target, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
@@ -102,12 +119,8 @@ def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
             yield special
         return
     real = Path(os.path.realpath(target))
-    directory = real.parent
-    if not directory.is_dir():
-        folder = directory if target.is_symlink() else target.parent
-        raise RidegenError(f"cannot write '{target}': folder '{folder}' does not exist")
     try:
-        fd, temporary = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=directory)
+        fd, temporary = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=real.parent)
     except OSError as e:
         raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
     try:

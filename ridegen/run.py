@@ -19,11 +19,12 @@ import numpy as np
 
 from ridegen.check.checker import Options, PropertyResult, check_properties
 from ridegen.errors import RidegenError, SourceText
-from ridegen.files import read_source, write_text_atomic
+from ridegen.files import check_writable, read_source, write_text_atomic
 from ridegen.mdp import MDP
 from ridegen.pctl import Property, parse_properties, property_constant_names
 from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, load_model
 from ridegen.prism.explicit import is_explicit, load_explicit
+from ridegen.prism.parser import parse_properties_file
 
 if TYPE_CHECKING:
     from ridegen.diff import PrismOutput, PrismResult
@@ -106,11 +107,12 @@ def property_sources(properties_file: str | None, prop_texts: Sequence[str]) -> 
         sources.append(read_source(properties_file, "properties file"))
     for k, text in enumerate(prop_texts, start=1):
         sources.append(SourceText(text, "--prop" if len(prop_texts) == 1 else f"--prop {k}"))
+    hint = "give a properties file after the model, or --prop 'Pmax=? [ F \"goal\" ]'"
     if not sources:
-        raise RidegenError(
-            "no properties to check",
-            hint="give a properties file after the model, or --prop 'Pmax=? [ F \"goal\" ]'",
-        )
+        raise RidegenError("no properties to check", hint=hint)
+    if not any(parse_properties_file(source).properties for source in sources):
+        given = " or ".join(source.name for source in sources)
+        raise RidegenError(f"no properties to check: {given} has none", hint=hint)
     return sources
 
 
@@ -204,6 +206,14 @@ def check_files(
     if len(to_stdout) > 1:
         raise RidegenError(
             f"{' and '.join(to_stdout)} both write to standard output ('-'): give one a file"
+        )
+    for file in outputs.values():
+        if file is not None:
+            check_writable(file)
+    if model_file == "-" and properties_file == "-":
+        raise RidegenError(
+            "the model and the properties cannot both be read from standard input ('-')",
+            hint="give one of them as a file, or the properties with --prop",
         )
     load = model_loader(model_file, max_states)
     sources = property_sources(properties_file, prop_texts)
@@ -312,6 +322,8 @@ def diff_files(
         raise RidegenError(
             "give either a PRISM output file or --prism (to run PRISM), not both and not neither"
         )
+    if json_file is not None:
+        check_writable(json_file)
     load = model_loader(model_file, max_states)
     sources = property_sources(properties_file, ())
     if prism_launcher is not None:

@@ -690,3 +690,32 @@ def test_epsilon_sets_the_precision_of_interval_iteration() -> None:
     (coarse, coarse_error), (fine, fine_error) = answers
     assert fine_error < 1e-3 * coarse_error  # the coarse run stopped early
     assert abs(coarse - fine) <= coarse_error + fine_error
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_checking(tmp_path: Path) -> None:
+    fig3, props = str(MODELS / "fig3.nm"), str(MODELS / "fig3.pctl")
+    for option in ("--json", "--export-strategy", "--dot"):
+        for output, message in [(tmp_path, "names a folder"),
+                                (tmp_path / "missing" / "x", "does not exist")]:  # fmt: skip
+            code, out, err = run("check", fig3, props, "-P", "1", option, str(output))
+            assert code == 2 and message in err and "Result" not in out, (option, err)
+
+
+@pytest.mark.parametrize("properties", ["", "// only a comment\n", ";", " ; \n;"])
+def test_no_property_to_check_is_an_error(properties: str, tmp_path: Path) -> None:
+    path = tmp_path / "none.pctl"
+    path.write_text(properties)
+    code, out, err = run("check", str(MODELS / "fig3.nm"), str(path))
+    assert code == 2 and "no properties to check: " in err and "none.pctl has none" in err
+    code, _, err = run("check", str(MODELS / "fig3.nm"), "--prop", properties)
+    assert code == 2 and "no properties to check: --prop has none" in err
+    code, out, _ = run("check", str(MODELS / "fig3.nm"), str(path), "--prop",
+                       'Pmax=? [ F "is_R2" ]')  # fmt: skip
+    assert code == 0 and out.count("Result") == 1
+
+
+def test_model_and_properties_both_from_standard_input_are_refused() -> None:
+    done = subprocess.run([sys.executable, "-m", "ridegen", "check", "-", "-"],
+                          input=(MODELS / "fig3.nm").read_text(), capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 2 and "cannot both be read from standard input" in done.stderr

@@ -378,3 +378,11 @@ def test_a_named_pipe_is_written_in_place_not_replaced(tmp_path: Path) -> None:
     assert code == 0, err
     assert stat.S_ISFIFO(pipe.stat().st_mode)
     assert received == [(MODELS / "fig3.nm").read_text()]
+
+
+@pytest.mark.parametrize("form", ["prism", "drn", "explicit"])
+def test_an_output_in_a_missing_folder_is_refused_before_reading(form: str, tmp_path: Path) -> None:
+    """The output is checked first: the environment (here missing too) is never read."""
+    output = tmp_path / "missing" / "ride.nm"
+    code, _, err = run("export", str(tmp_path / "absent.yaml"), "--format", form, "-o", str(output))
+    assert code == 2 and "does not exist" in err and "absent.yaml" not in err, err

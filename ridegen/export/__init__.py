@@ -15,9 +15,10 @@ import click
 
 from ridegen.environment import Environment, RoadMap, load_environment
 from ridegen.export.drn import write_drn
-from ridegen.export.explicit import explicit_base, write_explicit
+from ridegen.export.explicit import EXTENSIONS, explicit_base, write_explicit
 from ridegen.export.labels import label_table, translate_property
 from ridegen.export.prism import write_prism
+from ridegen.files import check_writable
 from ridegen.mdp import MDP
 from ridegen.regions import build_mdp
 
@@ -33,8 +34,13 @@ __all__ = [
 def export_environment(environment_path: str, output: str, fmt: str) -> None:
     """``ridegen export``: write ENVIRONMENT's MDP as PRISM language, PRISM's explicit files or
     Storm's DRN."""
+    # refuse an output that cannot be written before doing any work
     if fmt == "explicit":
-        explicit_base(output)  # refuse standard output before doing any work
+        base = explicit_base(output)
+        for extension in EXTENSIONS:
+            check_writable(base + extension)
+    else:
+        check_writable(output)
     environment = load_environment(environment_path)
     mdp = build_mdp(environment)
     export_mdp(mdp, output, fmt, model_header(environment, mdp, environment_path, fmt))
