@@ -116,6 +116,21 @@ def test_inexact_decimals_are_checked_in_floating_point(tmp_path: Path) -> None:
             "fig3.lab:3:1: error: label number 7 is not declared",
         ),
         (FIG3_TRA, "init goal\n", "fig3.lab:1:1: error: expected the header"),
+        (  # merging the lines would make R2 hold at q3: Pmax 1 instead of 0.56
+            FIG3_TRA,
+            FIG3_LAB.replace("3: 3", "3: 3\n3: 2"),
+            "fig3.lab:5:1: error: state 3 has a second line (the first is line 4)",
+        ),
+        (
+            FIG3_TRA,
+            FIG3_LAB.replace('2="R2"', '2="R2" 2="x"'),
+            "fig3.lab:1:1: error: label number 2 is declared twice in the header",
+        ),
+        (
+            FIG3_TRA,
+            FIG3_LAB.replace('3="R3"', '3="R2"'),
+            'fig3.lab:1:1: error: the label "R2" is declared twice in the header',
+        ),
         (FIG3_TRA.replace("1 2 1 0.2 a4", "1 2 1 0.2 a5"), FIG3_LAB, "different actions"),
     ],
 )
@@ -150,3 +165,9 @@ def test_a_constant_prisms_output_gives_an_explicit_model_is_refused_there(
         f"{log}:31:18: error: PRISM's output gives the constant K=3: an explicit model has no "
         "constants\n"
     ), err
+
+
+def test_a_state_listed_twice_in_the_states_file_is_refused(tmp_path: Path) -> None:
+    model = write_fig3(tmp_path, sta=FIG3_STA.replace("3:(3)", "3:(3)\n3:(2)"))
+    code, _, err = run("check", str(model), "--prop", 'Pmax=? [ F "R2" ]')
+    assert code == 2 and "fig3.sta:6:1: error: state 3 has a second line" in err, err

@@ -263,8 +263,14 @@ class _Reader:
         declarations = _LABEL_DECLARATION.findall(lines[0]) if lines else []
         if not declarations or _LABEL_DECLARATION.sub("", lines[0]).strip():
             raise source.error('expected the header 0="init" 1="deadlock" ... of a .lab file', 1, 1)
-        names = {int(k): name for k, name in declarations}
+        names: dict[int, str] = {}
+        for k, name in declarations:
+            if int(k) in names or name in names.values():
+                twice = f"label number {k}" if int(k) in names else f'the label "{name}"'
+                raise source.error(f"{twice} is declared twice in the header", 1, 1)
+            names[int(k)] = name
         arrays = {name: np.zeros(n, dtype=bool) for name in names.values()}
+        line_of: dict[int, int] = {}
         for number, line in enumerate(lines[1:], start=2):
             if not line.strip():
                 continue
@@ -274,6 +280,14 @@ class _Reader:
             state = int(match.group(1))
             if state >= n:
                 raise source.error(f"state {state} is outside 0..{n - 1}", number, 1)
+            if state in line_of:
+                raise source.error(
+                    f"state {state} has a second line (the first is line {line_of[state]}): "
+                    "expected one line per state",
+                    number,
+                    1,
+                )
+            line_of[state] = number
             for index in match.group(2).split():
                 if int(index) not in names:
                     raise source.error(f"label number {index} is not declared", number, 1)
@@ -310,6 +324,10 @@ class _Reader:
             if state >= n or len(parts) != len(names):
                 raise source.error(
                     f"expected a state in 0..{n - 1} with {len(names)} values", number, 1
+                )
+            if seen[state]:
+                raise source.error(
+                    f"state {state} has a second line: expected one line per state", number, 1
                 )
             for k, part in enumerate(parts):
                 if part in ("true", "false"):
