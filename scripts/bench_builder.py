@@ -15,8 +15,8 @@ odds1000 with probabilities that depend on the state, exact ones, oddsxy1000 on 
 coordinates: a million valuations), the QVBS models in
 ../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the others at their
 listed constants), and a deep counter whose product space is too large to expand whole, built
-until the state limit refuses it, alone and beside two wide variables (Storm is not run on
-those).
+until the state limit refuses it, alone, beside two wide variables, and after a small variable
+that changes beside it (Storm is not run on those).
 """
 
 from __future__ import annotations
@@ -91,6 +91,17 @@ module m
 endmodule
 """
 
+# A small variable first that changes beside the counter: a frontier's keys lie 2^40 apart.
+DEEP_BESIDE = """mdp
+module m
+  x : [0..3] init 0;
+  y : [0..1099511627776] init 0;
+  [c] y<1099511627776 -> (y'=y+1);
+  [a] x<3 -> 0.5:(x'=x+1) + 0.5:(x'=x);
+  [b] x=3 -> (x'=0);
+endmodule
+"""
+
 
 @dataclass
 class Workload:
@@ -117,6 +128,7 @@ def workloads() -> list[Workload]:
         Workload("philosophers3", str(QVBS / "philosophers-mdp/philosophers-mdp.3.prism")),
         Workload("deep1e5", "deep.nm", text=DEEP, max_states=100_000, storm=False),
         Workload("deepwide1e5", "deepwide.nm", text=DEEP_WIDE, max_states=100_000, storm=False),
+        Workload("deepbeside1e6", "deepbeside.nm", text=DEEP_BESIDE, max_states=10**6, storm=False),
     ]
 
 

@@ -823,6 +823,46 @@ def test_windows_of_keys_are_breadth_first_search(
     assert (None in calls) == discarded
 
 
+# The counter y after a small variable that changes beside it: the frontier's keys lie 2^40
+# apart (x is more significant), so a run of keys cannot hold it; a box of values can.
+BESIDE = {  # commands, the state limit, whether some windows are discarded
+    "a toggle": ("[c] true -> (y'=min(y+1,N));\n[d] true -> (x'=mod(x+1,2));", 30_000, False),
+    "a random walk of x": (
+        "[c] y<N -> 0.5:(y'=y+1) + 0.5:(y'=y+2);\n"
+        "[a] x<3 -> 0.5:(x'=x+1) + 0.5:(x'=x);\n[b] x=3 -> (x'=0);", 40_000, False
+    ),
+    "counting down": ("[c] y>0 -> (y'=y-1);\n[d] true -> (x'=mod(x+1,2));", 10**6, False),
+    "an error on the way": (
+        "[c] y<N -> (y'=y+1);\n[d] true -> (x'=mod(x+1,2));\n[e] y=3000 & x=1 -> (y'=y-N);",
+        10**6,
+        True,
+    ),
+}  # fmt: skip
+BESIDE_COUNTER = """mdp
+module m
+  x : [0..3] init 0;
+  y : [0..1099511627776] init {init};
+{commands}
+endmodule
+"""
+
+
+@pytest.mark.parametrize("what", sorted(BESIDE))
+def test_windows_are_boxes_of_values_around_the_frontier(
+    monkeypatch: pytest.MonkeyPatch, what: str
+) -> None:
+    commands, max_states, discarded = BESIDE[what]
+    init = 5000 if what == "counting down" else 0
+    text = BESIDE_COUNTER.format(init=init, commands=commands.replace("N", str(2**40)))
+    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "b.nm"), max_states)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    assert max(c or 0 for c in calls) > 1000  # windows did many layers at once
+    assert (None in calls) == discarded
+
+
 @pytest.mark.parametrize("seed", range(20))
 def test_windows_of_keys_on_random_models(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
     source = SourceText(random_prism_model(random.Random(seed)), f"random{seed}.nm")

@@ -132,49 +132,84 @@ class _ChoiceSet:
 
 
 class _Window:
-    """Where, when and how wide :meth:`_Explorer._expand_window` expands: a run of keys that
-    differ in their last word only (all of a one-word key), from the frontier's smallest on;
-    from 2048 keys, doubled while the layers it does pay for it, halved when they do not, none
-    after a discarded window until the frontier has passed it."""
+    """Where, when and how wide :meth:`_Explorer._expand_window` expands: a box of variable
+    values around a small frontier -- every variable over the frontier's values, and those
+    that moved since the previous frontier (a counter) further the way they moved (all of
+    them both ways when none moved or there is no previous frontier); from 2048
+    states, doubled while the layers it does pay for it, halved when they do not, none while
+    the frontier meets a discarded box. The box's places follow the keys' order (first
+    variable most significant), so its keys come out sorted."""
 
     def __init__(self, layout: Layout) -> None:
         self.layout = layout
-        self.capacity = math.prod(int(layout.radix[i]) for i in layout.groups[-1])
+        self.first = layout.low
+        self.end = layout.low + layout.radix  # one past each variable's highest value
         self.size = min(2048, WINDOW_MAX)
-        self.after: tuple[int, ...] = ()  # the words where the last discarded window ended
-        self.prefix: list[int] = []  # the other words of the window's keys
-        self.lo = self.hi = 0  # its last words
+        self.seen: tuple[np.ndarray, np.ndarray] | None = None  # the last frontier's spans
+        self.avoid: tuple[np.ndarray, np.ndarray] | None = None  # the last discarded box
+        self.lo = self.hi = self.stride = np.zeros(0, dtype=np.int64)  # the box: lo <= v < hi
 
     def fits(self, frontier: np.ndarray) -> bool:
+        """Whether a box fits around ``frontier`` (set it if so); notes the frontier's spans."""
         if self.size < WINDOW_MIN or len(frontier) * 16 > self.size:
+            self.seen = None
             return False
-        first, last = self.layout.words(frontier[[0, -1]]).tolist()  # sorted: all between
-        if first[:-1] != last[:-1]:
+        values = self.layout.decode(self.layout.words(frontier))
+        low, high = values.min(axis=0), values.max(axis=0)
+        seen, self.seen = self.seen, (low, high)
+        if self.avoid is not None:
+            inside = np.all((values >= self.avoid[0]) & (values < self.avoid[1]), axis=1)
+            if inside.any():
+                return False
+            self.avoid = None
+        if seen is not None:
+            up = (low > seen[0]) | (high > seen[1])
+            down = (low < seen[0]) | (high < seen[1])
+        if seen is None or not np.any(up | down):  # no way known: every way
+            up = down = (low > self.first) | (high + 1 < self.end)
+        if 2 * math.prod((high - low + 1).tolist()) > self.size:
             return False
-        return tuple(first) >= self.after and last[-1] - first[-1] < self.size // 2
+        lo, hi = low, high + 1
+        reach = 1
+        while True:
+            wider_lo = np.where(down, np.maximum(low - reach, self.first), low)
+            wider_hi = np.where(up, np.minimum(high + 1 + reach, self.end), high + 1)
+            if math.prod((wider_hi - wider_lo).tolist()) > self.size:
+                break
+            grew = not (np.array_equal(wider_lo, lo) and np.array_equal(wider_hi, hi))
+            lo, hi = wider_lo, wider_hi
+            if not grew:
+                break
+            reach *= 2
+        if np.array_equal(lo, low) and np.array_equal(hi, high + 1):
+            return False  # the moving variables are at their ends
+        self.lo, self.hi = lo, hi
+        widths = (hi - lo).tolist()
+        stride = [1] * len(widths)
+        for v in range(len(widths) - 2, -1, -1):
+            stride[v] = stride[v + 1] * widths[v + 1]
+        self.stride = np.array(stride, dtype=np.int64)
+        return True
 
-    def place(self, frontier: np.ndarray) -> int:
-        """Put the window at the frontier's smallest key; its number of keys."""
-        first = self.layout.words(frontier[:1])[0].tolist()
-        self.prefix, self.lo = first[:-1], first[-1]
-        self.hi = min(self.lo + self.size, self.capacity)
-        return self.hi - self.lo
+    def place(self) -> int:
+        """The number of states in the box :meth:`fits` set."""
+        return math.prod((self.hi - self.lo).tolist())
 
     def keys(self, offsets: np.ndarray) -> np.ndarray:
-        """The keys at these places in the window."""
-        words = np.empty((len(offsets), self.layout.k), dtype=np.int64)
-        words[:, :-1] = self.prefix
-        words[:, -1] = offsets + self.lo
-        return self.layout.keys(words)
+        """The keys at these places in the box."""
+        values = np.empty((len(offsets), len(self.lo)), dtype=np.int64)
+        rest = np.asarray(offsets, dtype=np.int64)
+        for v in range(len(self.lo) - 1, -1, -1):
+            width = int(self.hi[v] - self.lo[v])
+            values[:, v] = self.lo[v] + rest % width
+            rest = rest // width
+        return self.layout.keys(self.layout.encode(values))
 
     def offsets(self, keys: np.ndarray) -> np.ndarray:
-        """The keys' places in the window, -1 for those outside it."""
-        words = self.layout.words(keys)
-        at = words[:, -1] - self.lo
-        inside = (at >= 0) & (at < self.hi - self.lo)
-        if self.prefix:
-            inside &= (words[:, :-1] == self.prefix).all(axis=1)
-        return np.where(inside, at, -1)
+        """The keys' places in the box, -1 for those outside it."""
+        values = self.layout.decode(self.layout.words(keys))
+        inside = np.all((values >= self.lo) & (values < self.hi), axis=1)
+        return np.where(inside, (values - self.lo) @ self.stride, -1)
 
     def used(self, layers: int) -> None:
         if layers * LAYER_STATES >= 4 * self.size:
@@ -183,7 +218,7 @@ class _Window:
             self.size //= 2
 
     def discarded(self) -> None:
-        self.after = (*self.prefix, self.hi)
+        self.avoid = (self.lo, self.hi)
         self.size //= 2
 
 
@@ -695,12 +730,13 @@ class _Explorer:
     def _expand_window(
         self, window: _Window, keyset: KeySet, frontier: np.ndarray, chunks: list[_Chunk]
     ) -> tuple[np.ndarray, int] | None:
-        """Breadth-first layers from a small frontier at once, through a window of keys.
+        """Breadth-first layers from a small frontier at once, through a window of states.
 
         A deep model whose product space is too large to expand whole (a counter to 10^12)
         has one small layer after another, each costing numpy's fixed overhead. Every state
-        of the window of keys from the frontier's smallest on is expanded; as long as the
-        layers stay inside the window, they are what breadth-first search would find, layer by
+        of the window (a box of values around the frontier, see :class:`_Window`) is expanded;
+        as long as the layers stay inside the window, they are what breadth-first search would
+        find, layer by
         layer: its distances in the window's graph. The layers are taken up to the first that
         reaches a state outside the window, with the state limit checked after each as the
         search does. As in :meth:`_enumerate_rest`, an error, a warning or exact arithmetic
@@ -708,7 +744,7 @@ class _Explorer:
         Returns the next frontier and the number of layers done.
         """
         layout = self.layout
-        size = window.place(frontier)
+        size = window.place()
         keys = window.keys(np.arange(size, dtype=np.int64))
         known = keyset.contains(keys)
         frontier_at = window.offsets(frontier)
