@@ -251,7 +251,8 @@ class _Reader:
         probability /= np.repeat(sums, np.diff(starts))
         self.warnings.append(
             "the probabilities are decimals that do not all sum to exactly 1: checked in "
-            "floating point (normalised within 1e-5, as PRISM accepts them)"
+            "floating point, normalised within 1e-5 (PRISM accepts them so, and computes with "
+            "them as written)"
         )
         return None
 

@@ -1376,7 +1376,8 @@ class _Explorer:
     def _normalised(self, c: CompiledCommand, total: float) -> None:
         message = (
             f"probabilities in {self._where(c)} (line {c.node.line}) sum to {total!r}, "
-            "not exactly 1, in some states; normalised"
+            "not exactly 1, in some states; normalised, so the results are those of the "
+            "normalised model (PRISM and Storm compute with the probabilities as written)"
         )
         if message not in self.warnings:
             self.warnings.append(message)
