@@ -269,6 +269,13 @@ def test_spec_translates_several_properties() -> None:
         ),
         ("Pmax=? [ S U $ ]", "<property>:1:14", "unexpected character '$'"),
         ("Pmax=? [ s=3 ]", "<property>:1:10", "unknown property 's'"),
+        # the translation is read by the property grammar, its errors placed in the text given
+        ("Pmax=? [ F D", "<property>:1:13", "syntax error: unexpected end of input"),
+        ("Pmax=? [ F (D ]", "<property>:1:15", "syntax error: found ']', expected ')'"),
+        ("Pmax=? [ (S | R) U D ) ]", "<property>:1:22", "syntax error: found ')'"),
+        ("Pmax=? [ F D ];\nPmin=? [ (S U D ]", "<property>:2:17", "syntax error: found ']'"),
+        ("", "<property>:1:1", "expected a property, found none"),
+        ("// only a comment", "<property>:1:1", "expected a property, found none"),
     ],
 )
 def test_spec_errors(spec: str, position: str, message: str) -> None:

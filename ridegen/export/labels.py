@@ -19,6 +19,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from ridegen.errors import RidegenError, SourceText
+from ridegen.prism.parser import parse_properties_file
 from ridegen.regions import label_name
 
 _TOKEN = re.compile(
@@ -93,11 +94,37 @@ def translate_property(text: str, properties: Iterable[str], name: str = "<prope
             reading = _read(source, tokens, known, chosen)
             tried += 1
             if reading.fits:
-                return reading.text
+                return _parsed(source, tokens, reading)
             queue.append((chosen, reading.ambiguous))
     if first.error is not None:
         raise first.error
-    return first.text
+    return _parsed(source, tokens, first)
+
+
+def _parsed(source: SourceText, tokens: list[_Token], reading: _Reading) -> str:
+    """The translation, once the property grammar reads it: a syntax error is reported at
+    its place in the text as written (a name and its label differ in length)."""
+    translated = reading.text
+    try:
+        parsed = parse_properties_file(SourceText(translated, source.name))
+    except RidegenError as e:
+        if e.line is None or e.column is None:
+            raise
+        lines = translated.split("\n")
+        offset = sum(len(line) + 1 for line in lines[: e.line - 1]) + e.column - 1
+        at = len(source.text)
+        written = 0  # where each token starts in the translation
+        for token, piece in zip(tokens, reading.pieces, strict=True):
+            length = len(piece)
+            if offset < written + length:
+                at = token.start + min(offset - written, len(token.text) - 1)
+                break
+            written += length
+        line, column = source.position_of(at)
+        raise source.error(e.message, line, column, e.hint) from None
+    if not parsed.properties:
+        raise source.error("expected a property, found none", 1, 1)
+    return translated
 
 
 @dataclass(frozen=True)
@@ -105,10 +132,14 @@ class _Reading:
     """One reading of a property: its translation or error, whether every operator has its
     formula, and the places of F, G, X that could also be read as properties."""
 
-    text: str
+    pieces: tuple[str, ...]  # each token's translation
     error: RidegenError | None
     complete: bool
     ambiguous: frozenset[int]
+
+    @property
+    def text(self) -> str:
+        return "".join(self.pieces)
 
     @property
     def fits(self) -> bool:
@@ -136,7 +167,7 @@ def _read(
     def failed(token: _Token, message: str, hint: str | None = None) -> _Reading:
         line, column = source.position_of(token.start)
         error = source.error(message, line, column, hint)
-        return _Reading("", error, False, frozenset(ambiguous))
+        return _Reading((), error, False, frozenset(ambiguous))
 
     def bound_end(position: int) -> int:
         """The last token of a time bound right after a temporal operator (or position)."""
@@ -220,8 +251,8 @@ def _read(
             f"unknown property '{word}'; the environment's properties are {listing}",
             hint='bare names are properties; quote a label to pass it through, e.g. "init"',
         )
-    text = "".join(replacement.get(k, token.text) for k, token in enumerate(tokens))
-    return _Reading(text, None, complete, frozenset(ambiguous))
+    pieces = tuple(replacement.get(k, token.text) for k, token in enumerate(tokens))
+    return _Reading(pieces, None, complete, frozenset(ambiguous))
 
 
 def label_table(properties: Iterable[str]) -> list[tuple[str, str]]:
