@@ -87,7 +87,12 @@ def _expand(name: str, text: str) -> list[str]:
         start, step, stop = int(low), 1, int(second)
     else:
         start, step, stop = int(low), int(second), int(third)
-    if step == 0 or (stop - start) * step < 0:
+    if step == 0:
+        raise RidegenError(
+            f"--const {name}={text}: the step of a range low:step:high must not be 0",
+            hint=f"for example --const {name}={start}:1:{stop}",
+        )
+    if (stop - start) * step < 0:
         raise RidegenError(f"--const {name}={text}: the range {text} is empty")
     values = [str(v) for v in range(start, stop + (1 if step > 0 else -1), step)]
     if len(values) > MAX_EXPERIMENT_RUNS:
@@ -169,8 +174,10 @@ def select(properties: list[Property], wanted: Sequence[str]) -> list[Property]:
     if not wanted:
         return properties
     chosen: list[Property] = []
-    for key in wanted:
-        if key.isdigit():
+    for given in wanted:
+        quoted = len(given) >= 2 and given[0] == given[-1] == '"'
+        key = given[1:-1] if quoted else given  # as the properties file writes it: "name"
+        if key.isdigit() and not quoted:
             index = int(key)
             if not 1 <= index <= len(properties):
                 raise RidegenError(
@@ -222,7 +229,13 @@ def check_files(
     several = any(len(v) > 1 for v in experiment.values())
     policy_options = [o for o in ("--export-strategy", "--dot") if outputs[o] is not None]
     for values in combinations(experiment):
-        model, properties = build_run(load, sources, values)
+        try:
+            model, properties = build_run(load, sources, values)
+        except RidegenError as error:
+            if several:  # say which run of the experiment
+                shown = ", ".join(f"{k}={v}" for k, v in values.items())
+                error.message = f"{error.message} (in the run with {shown})"
+            raise
         chosen = select(properties, wanted)
         for option in policy_options:
             _refuse_early(option, several, chosen)

@@ -481,6 +481,30 @@ def test_an_experiment_as_json_on_standard_output_is_json_alone() -> None:
     assert [run["constants"] for run in runs] == [{"K": "2"}, {"K": "4"}]
 
 
+def test_experiment_errors_name_their_run_and_ranges_their_fault(tmp_path: Path) -> None:
+    model = tmp_path / "k.nm"
+    model.write_text(
+        "mdp\nconst int K;\nmodule m\n  x : [0..3] init 0;\n  [a] x<3 -> (x'=x+1);\n"
+        "  [b] x=3 -> (x'=min(K,3));\nendmodule\n"
+    )
+    prop = ["--prop", "Pmax=? [ F x=3 ]"]
+    code, out, err = run("check", str(model), *prop, "-c", "K=3:-2:-3")
+    assert code == 2 and "Result: 1" in out  # K=3 and K=1 ran
+    assert "outside x's range [0..3] in state (x=3) (in the run with K=-1)" in err, err
+    code, _, err = run("check", str(model), *prop, "-c", "K=1:0:3")
+    assert code == 2 and "K=1:0:3: the step of a range low:step:high must not be 0" in err
+    code, _, err = run("check", str(model), *prop, "-c", "K=3:1:1")
+    assert code == 2 and "K=3:1:1: the range 3:1:1 is empty" in err
+    code, _, err = run("check", str(model), *prop, "-c", "K=-1")  # one run: no run named
+    assert code == 2 and err.count("(in the run") == 0 and "outside x's range" in err
+
+
+def test_a_property_chosen_by_its_quoted_name() -> None:
+    for key in ('"reach"', "reach", "1"):
+        code, out, err = run("check", str(LOGS / "fig3.nm"), str(LOGS / "fig3.props"), "-P", key)
+        assert code == 0 and out.count("Result") == 1 and "reach" in out, (key, err)
+
+
 def test_floating_results_on_dyadic_models_are_the_rounded_fractions() -> None:
     """consensus K=16 with --no-exact: its probabilities are halves, so the doubles are the
     model's numbers, and the refinement in extended precision gives each result as the double
