@@ -106,6 +106,11 @@ def test_inexact_decimals_are_checked_in_floating_point(tmp_path: Path) -> None:
         ),
         (FIG3_TRA.replace("4 8 12", "4 8 13"), FIG3_LAB, "the header announces 13 transitions"),
         (
+            FIG3_TRA.replace("1 0 2 0.5 a2", "1 0 2 -0.5 a2"),
+            FIG3_LAB,
+            "fig3.tra:4:7: error: the probability -0.5 is outside (0, 1]",
+        ),
+        (
             FIG3_TRA,
             FIG3_LAB.replace("0: 0 4", "0: 0 4\n1: 0"),
             "fig3.lab:1:1: error: the model has 2 initial states",

@@ -220,11 +220,15 @@ class _Reader:
         try:
             value = Fraction(text)
         except (ValueError, ZeroDivisionError):
-            raise self.transitions.error(f"the probability {text} is not a number", line) from None
-        if not 0 < value <= 1:
-            raise self.transitions.error(
-                f"the probability {text} is outside (0, 1]", line, hint="PRISM omits zeros"
-            )
+            value = None
+        if value is None or not 0 < value <= 1:
+            match = _TRANSITION.fullmatch(self.transitions.lines[line - 1])
+            column = match.start(4) + 1 if match else 1
+            if value is None:
+                message, hint = f"the probability {text} is not a number", None
+            else:
+                message, hint = f"the probability {text} is outside (0, 1]", "PRISM omits zeros"
+            raise self.transitions.error(message, line, column, hint)
         return value
 
     def _exact(
