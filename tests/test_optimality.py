@@ -244,3 +244,40 @@ def test_pmin_on_a_road_map_is_bounded_by_value_iteration_from_below() -> None:
     assert exact is not None
     for state, value in enumerate(exact):
         assert abs(Fraction(result.values[state]) - value) <= precision.bound
+
+
+def test_a_guess_above_the_values_bounds_pmax_where_value_iteration_from_1_crawls() -> None:
+    """s0 waits for s1 (worth 1/2) and leaves with probability 1e-6 a step, or gambles on 0.4:
+    from 1, value iteration lowers s0's bound by a millionth a sweep, so a hundred sweeps
+    leave it near 1/2 away. A guess a little above the values, proved by its Bellman step
+    with every row rounded upwards, bounds the optimum at once (the fallback where the
+    expected steps are not found: the fuzz's stiff model gave "error <= 1.0" before)."""
+    from ridegen.check.optimality import _iterated_bound
+
+    leave = 1e-6
+    mdp = MDP.from_choices(
+        4,
+        [
+            (0, "wait", {0: 1 - leave, 1: leave}),
+            (0, "gamble", {2: 0.4, 3: 0.6}),
+            (1, "step", {2: 0.5, 3: 0.5}),
+            (2, "done", {2: 1.0}),
+            (3, "done", {3: 1.0}),
+        ],
+        initial_state=0,
+        labels={"goal": [2]},
+    )
+    goal = np.array([False, False, True, False])
+    system = maybe_system(mdp, goal, np.array([True, True, False, False]))
+    matrix, rhs = system.chain(np.array([0, 2]))  # wait, step
+    solver = ChainSolver(matrix, prefer_lu=True)
+    x, _ = solver.solve(rhs)
+    x, _ = solver.certify(x, rhs)
+    states = np.arange(2)
+    bound, sweeps, guess = _iterated_bound(system, states, x, True, 100)
+    assert guess is not None and 0 < sweeps <= 100
+    assert abs(Fraction(float(x[0])) - Fraction(1, 2)) <= bound < 1e-7
+    # values too low by 1e-3 (not the optimum's): no guess holds, and value iteration from 1
+    # gives what it can, a bound above the distance
+    bound, sweeps, guess = _iterated_bound(system, states, x - 1e-3, True, 100)
+    assert guess is None and bound >= 1e-3

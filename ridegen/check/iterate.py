@@ -552,11 +552,17 @@ def optimality_precision(statement: str, error_bound: float, optimality: Optimal
     """``verified`` with a bound on the distance to the optimum, or ``policy`` (the bound holds
     for the policy's values only) where no certificate was found."""
     if np.isfinite(optimality.bound):
-        if optimality.sweeps:
+        if optimality.sweeps and optimality.guess is not None:
+            how = (
+                f"by a guess {optimality.guess:.0e} above the values, which "
+                f"{optimality.sweeps} sweeps of value iteration proved an upper bound, rounded "
+                "safely"
+            )
+        elif optimality.sweeps:
             how = f"by {optimality.sweeps} sweeps of value iteration bounding it, rounded safely"
-            if optimality.reason:
-                how += f"; the expected steps are not bounded: {optimality.reason}"
-        else:
+        if optimality.sweeps and optimality.reason:
+            how += f"; the expected steps are not bounded: {optimality.reason}"
+        if not optimality.sweeps:
             how = (
                 f"no choice gains more than {optimality.gain:.1e} a step, over at most "
                 f"{optimality.steps:.3g} expected steps"

@@ -74,7 +74,8 @@ class Optimality:
     ``bound`` is that distance over all maybe states (inf when no certificate was found:
     ``reason`` says why); ``gain`` is c, ``steps`` the largest W; where W was not found and
     value iteration bounded the optimum instead (:func:`_iterated_bound`), ``sweeps`` says how
-    many sweeps it took and ``reason`` why W was not found. ``improving`` marks the rows
+    many sweeps it took (``guess``: from how far above the values, if from a guess) and
+    ``reason`` why W was not found. ``improving`` marks the rows
     that beat their state's values by more than their rounding and ``values_error`` (the
     distance of the values from the policy's exact ones): switching to them is a sure gain.
     """
@@ -85,6 +86,7 @@ class Optimality:
     improving: np.ndarray
     reason: str = ""
     sweeps: int = 0
+    guess: float | None = None
 
 
 def _data_error(system: MaybeSystem) -> DataError:
@@ -193,8 +195,8 @@ def certify_optimality(
 
     def iterated() -> Optimality:
         sweeps = SWEEPS_PER_SOLVE * max(max_solves, 1)
-        bound, taken = _iterated_bound(work, state_of, values, maximize, sweeps)
-        return Optimality(bound + final, c, np.inf, improving, "", taken)
+        bound, taken, guess = _iterated_bound(work, state_of, values, maximize, sweeps)
+        return Optimality(bound + final, c, np.inf, improving, "", taken, guess)
 
     def bounded_by(steps: np.ndarray) -> Optimality:
         most = float(steps.max(initial=0.0))
@@ -241,8 +243,9 @@ def _iterated_bound(
     values: np.ndarray,
     maximize: bool,
     max_sweeps: int,
-) -> tuple[float, int]:
-    """How far the optimum may lie beyond ``values`` by value iteration, and the sweeps taken.
+) -> tuple[float, int, float | None]:
+    """How far the optimum may lie beyond ``values`` by value iteration, the sweeps taken, and
+    for Pmax the guess it started from (None: from 1; see :func:`_guessed_bound`).
 
     For minima, iteration from 0 stays below the optimum (``T^k 0 <= T^k opt = opt``); for
     Pmax, from 1 above it, on a system without end components. Each row is rounded towards
@@ -256,10 +259,14 @@ def _iterated_bound(
     slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
     factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
     v = values.astype(np.float64)
+    sweeps = 0
+    if maximize:
+        guessed, guess, sweeps = _guessed_bound(system, state_of, v, factor, max_sweeps)
+        if guessed is not None:
+            return guessed, sweeps, guess
     x = np.full(system.n_states, 1.0 if maximize else 0.0)
     sign = 1.0 if maximize else -1.0
     bound = np.inf
-    sweeps = 0
     while sweeps < max_sweeps:
         for _ in range(min(SWEEPS_PER_CHECK, max_sweeps - sweeps)):
             q = system.q(x) * factor
@@ -269,9 +276,46 @@ def _iterated_bound(
         gap = float(np.max(sign * (x[state_of] - v), initial=0.0))
         gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(np.abs(v), initial=0.0))
         if gap > bound / 2:
-            return min(gap, bound), sweeps
+            return min(gap, bound), sweeps, None
         bound = gap
-    return bound, sweeps
+    return bound, sweeps, None
+
+
+GUESSES = (1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
+"""How far above the values :func:`_guessed_bound` guesses the optimum of Pmax lies."""
+
+GUESS_SWEEPS = 20
+"""Sweeps a guess may take to prove itself (each only lowers it)."""
+
+
+def _guessed_bound(
+    system: MaybeSystem, state_of: np.ndarray, v: np.ndarray, factor: np.ndarray, budget: int
+) -> tuple[float | None, float, int]:
+    """Pmax: the optimum guessed a little above the values and proved by its Bellman step
+    (optimistic value iteration, Hartmanns & Kaminski, CAV 2020): a guess u with ``T u <= u``,
+    each row rounded upwards, lies above the optimum of a system without end components. From
+    1, value iteration may need millions of sweeps where a state stays put with probability
+    1 - 1e-6; a guess needs a few. Returns the bound (None if no guess held), the guess's
+    distance above the values and the sweeps."""
+    start = np.full(system.n_states, -np.inf)
+    np.maximum.at(start, state_of, v)
+    start = np.maximum(start, 0.0)
+    sweeps = 0
+    for slack in GUESSES:
+        u = np.minimum(start + slack, 1.0)
+        for _ in range(GUESS_SWEEPS):
+            if sweeps >= budget:
+                return None, slack, sweeps
+            step = np.minimum(system.best(system.q(u) * factor, True), 1.0)
+            sweeps += 1
+            if np.all(step <= u):
+                gap = float(np.max(step[state_of] - v, initial=0.0))
+                gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(v, initial=0.0))
+                return gap, slack, sweeps
+            if np.any(step < start - slack):  # below the values: the guess cannot hold
+                break
+            u = np.minimum(step, u)
+    return None, GUESSES[-1], sweeps
 
 
 def _proper_start(system: MaybeSystem, gain: np.ndarray) -> np.ndarray:
