@@ -75,6 +75,7 @@ TURNS: dict[int, dict[str, int]] = {
 MAX_COUNT = 10**15  # beyond this, counts would lose precision as floats
 
 _WAY = re.compile(r"([1-9][0-9]*)-way")
+_PRISM_MODEL = re.compile(r"^[ \t]*(?:mdp|dtmc|ctmc|nondeterministic|module[ \t]+\w+)[ \t]*$", re.M)
 _COUNT = re.compile(r"[0-9]+")
 _NEGATIVE = re.compile(r"-[0-9]+")
 _PROBABILITY = re.compile(r"(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|[0-9]+/[0-9]+")
@@ -484,6 +485,11 @@ class _Reader:
                 and mark.column - e.context_mark.column > 1024
             ):
                 hint = "YAML keys are at most 1024 characters long; shorten the name"
+            elif _PRISM_MODEL.search(self.source.text):
+                hint = (
+                    "this looks like a PRISM model: export and spec read an environment file "
+                    "(YAML, see docs/environment.md); ridegen check reads models"
+                )
             raise self.source.error(f"YAML syntax error: {problem}", line, column, hint) from None
         except yaml.reader.ReaderError as e:
             line, column = self.source.position_of(e.position)

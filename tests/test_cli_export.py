@@ -393,3 +393,11 @@ def test_an_output_in_a_missing_folder_is_refused_before_reading(form: str, tmp_
     output = tmp_path / "missing" / "ride.nm"
     code, _, err = run("export", str(tmp_path / "absent.yaml"), "--format", form, "-o", str(output))
     assert code == 2 and "does not exist" in err and "absent.yaml" not in err, err
+
+
+@pytest.mark.parametrize("command", ["export", "spec"])
+def test_a_prism_model_given_for_the_environment_gets_a_hint(command: str) -> None:
+    args = [command, str(MODELS / "fig3.nm")] + (["Pmax=? [ F R2 ]"] if command == "spec" else [])
+    code, _, err = run(*args)
+    assert code == 2 and "YAML syntax error" in err
+    assert "hint: this looks like a PRISM model: export and spec read an environment file" in err
