@@ -660,7 +660,7 @@ def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> 
         assert code == 0, (out, err)
         storm = storm_values_by_valuation(model, prop, exact=True)[(("s", 0),)]
         assert storm == 10**17 and f"Result: 1e+17 (exact: {storm})" in out
-        assert "the chain of pi's policy is singular in doubles" in out
+        assert "the chain of pi's policy cannot be solved in doubles (a probability rounds" in out
     code, out, _ = run("check", str(model), "--prop", 'Rmin=? [ F "goal" ]', "--no-exact")
     assert code == 2 and "which makes the chain singular" in out
 
@@ -684,13 +684,60 @@ def test_a_probability_whose_chain_doubles_make_singular_is_solved_exactly(
         code, out, err = run("check", str(model), "--prop", prop, "--method", method)
         assert code == 0, (method, out, err)
         assert "Result: 0.5 (exact: 1/2)" in out and "Method: exact; exact:" in out
-        assert f"the chain of {'lp' if method == 'auto' else method}'s policy is singular" in out
+        chain = f"the chain of {'lp' if method == 'auto' else method}'s policy cannot be solved"
+        assert chain in out and "(a probability rounds away next to 1)" in out
     minimum = prop.replace("max", "min")
     assert storm_values_by_valuation(model, minimum, exact=True)[(("s", 0),)] == Fraction(1, 2)
     code, out, err = run("check", str(model), "--prop", minimum)
     assert code == 0 and "Result: 0.5 (exact: 1/2)" in out, (out, err)
     code, out, _ = run("check", str(model), "--prop", prop, "--no-exact")
     assert code == 2 and "which makes the chain singular" in out and "Result:" not in out
+
+
+# s0 waits a billion steps for s1, which returns to s0 but for 2e-9: 5e17 expected steps, so
+# I - P has determinant 2e-18 where its entries are rounded by 1e-16. No probability rounds
+# away, but the LU's values are noise: the certificate cannot bound them (it said "verified,
+# error <= inf" and printed a negative expected reward on a queue model).
+ILL_CONDITIONED = """mdp
+module m
+  s : [0..3] init 0;
+  [a] s=0 -> 1e-9:(s'=1) + 1-1e-9:(s'=0);
+  [b] s=1 -> 1e-9:(s'=2) + 1e-9:(s'=3) + 1-2e-9:(s'=0);
+  [] s>=2 -> true;
+endmodule
+label "goal" = s=2;
+label "done" = s>=2;
+rewards "r"
+  s<2 : 1;
+endrewards
+"""
+
+
+def test_a_chain_too_ill_conditioned_for_doubles_is_solved_exactly_or_bounded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from ridegen.check import reach
+
+    model = tmp_path / "ill.nm"
+    model.write_text(ILL_CONDITIONED)
+    note = "policy cannot be solved in doubles (its expected steps are beyond what doubles can"
+    for prop in ('Pmax=? [ F "goal" ]', 'R{"r"}min=? [ F "done" ]'):
+        expected = storm_values_by_valuation(model, prop, exact=True)[(("s", 0),)]
+        code, out, err = run("check", str(model), "--prop", prop, "--policy", "none")
+        assert code == 0, (out, err)
+        assert f"(exact: {expected})" in out and note in out
+    assert expected == 500000000500000000
+    # in doubles alone: no values for the expected reward, sound bounds for the probability
+    code, out, _ = run("check", str(model), "--prop", 'R{"r"}min=? [ F "done" ]', "--no-exact")
+    assert code == 2 and "Result:" not in out
+    assert "the chain of the chosen policy is too ill-conditioned for doubles" in out
+    monkeypatch.setattr(reach, "FALLBACK_ITERATIONS", 1000)
+    code, out, _ = run("check", str(model), "--prop", 'Pmax=? [ F "goal" ]', "--no-exact")
+    found = re.search(r"Result: ([0-9.e+-]+) \(error <= ([0-9.e+-]+)\)", out)
+    assert code == 0 and found is not None, out
+    assert "Method: ii; interval iteration" in out and "did NOT reach" in out
+    assert abs(float(found.group(1)) - 0.5) <= float(found.group(2))
+    assert note in out and "interval iteration bounded the values instead" in out
 
 
 @pytest.mark.parametrize("epsilon", ["0", "1", "inf", "nan", "NaN", "-1e-3", "x"])

@@ -160,10 +160,13 @@ def _note_exact_values(stats: dict, outcome: PropertyResult) -> None:
         outcome.notes.append(f"floating point only: {reason}")
     singular = stats.get("singular_in_doubles")
     if singular is not None:
-        outcome.notes.append(
-            f"the chain of {singular}'s policy is singular in doubles (a probability rounds "
-            "away next to 1): exact policy iteration from a proper policy solved it"
-        )
+        reason = stats.get("singular_reason", "a probability rounds away next to 1")
+        solved_by = {
+            "exact": "exact policy iteration from a proper policy solved it",
+            "ii": "interval iteration bounded the values instead",
+        }[stats.get("singular_solved_by", "exact")]
+        outcome.notes.append(f"the chain of {singular}'s policy cannot be solved in doubles "
+                             f"({reason}): {solved_by}")  # fmt: skip
 
 
 def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:

@@ -34,6 +34,7 @@ from ridegen.check.policy import (
     ChainSolver,
     Factoring,
     MaybeSystem,
+    SingularChain,
     attractor,
     collapse_end_components,
     max_policy,
@@ -438,6 +439,14 @@ def policy_iteration(
         if sure_only or not improve.any() or iterations >= max_iterations:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
+            if not np.isfinite(error_bound):
+                raise SingularChain(
+                    "the values cannot be computed in floating point: the chain of the chosen "
+                    "policy is too ill-conditioned for doubles (its expected steps, beyond "
+                    "about 10^16, cannot be bounded, so neither can the values' error)",
+                    "its expected steps are beyond what doubles can bound",
+                    rounded_away=False,
+                )
             x = x if rewards else np.clip(x, 0.0, 1.0)
             solve_residual = solver.residual(x, rhs)
             q, best, improve = _improvement(system, x, rows, maximize, tolerance)

@@ -83,7 +83,19 @@ EXTENDED_STEPS = 3
 
 class SingularChain(RidegenError):
     """A chain that leaves Q? in the model's numbers but not in doubles (see
-    :meth:`ChainSolver._factor`)."""
+    :meth:`ChainSolver._factor`), or whose error cannot be bounded in them."""
+
+    HINT = (
+        "where every probability is rational (and every reward a decimal of at most six "
+        "places), the exact mode solves it by exact policy iteration (--exact; the default "
+        "tries it within a budget); otherwise Storm's exact engine (storm --exact) may"
+    )
+
+    def __init__(self, message: str, reason: str, rounded_away: bool) -> None:
+        super().__init__(message, hint=self.HINT)
+        self.reason = reason  # in a few words, for the report's note
+        # the doubles lost a probability, so no floating method can bound the model's values
+        self.rounded_away = rounded_away
 
 
 @dataclass(frozen=True)
@@ -523,9 +535,8 @@ class ChainSolver:
                 "the values cannot be computed in floating point: under the chosen policy some "
                 "states leave with a probability that doubles round away (1 - 1e-17 is 1 as a "
                 f"double), which makes the chain singular ({e})",
-                hint="where every probability is rational (and every reward a decimal of at "
-                "most six places), the exact mode (the default) solves it by exact policy "
-                "iteration; otherwise Storm's exact engine (storm --exact) may",
+                "a probability rounds away next to 1",
+                rounded_away=True,
             ) from None
         self.ordering = None
         self.fill = self.lu.nnz

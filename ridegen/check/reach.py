@@ -61,6 +61,10 @@ METHODS = ("auto", "lp", "pi", "ii", "vi")
 AUTO_LP_STATES = 1_000
 """``auto`` uses the LP up to this many maybe states and policy iteration beyond."""
 
+FALLBACK_ITERATIONS = 1_000_000
+"""Sweeps of interval iteration where a chain cannot be solved in doubles (its bounds are
+sound however far apart they stay: the report says so)."""
+
 
 @dataclass
 class ReachabilityResult:
@@ -143,6 +147,7 @@ def until(
     policy = qualitative_policy(mdp, phi, psi, yes, no, maximize)
     stats["system_seconds"] = time.perf_counter() - clock
 
+    singular: SingularChain | None = None
     if system.n_states == 0:
         chosen = "graph"
         precision = Precision("exact", 0.0, "exact: decided by the graph precomputation alone")
@@ -152,16 +157,23 @@ def until(
         clock = time.perf_counter()
         try:
             solution = _solve(chosen, system, maximize, epsilon)
-        except SingularChain:
-            if not exact_solver.may_take_over(mdp, exact):
+        except SingularChain as e:
+            # exact policy iteration from a proper starting policy (within the default's
+            # budget unless --exact), else, where the doubles kept the model's numbers,
+            # interval iteration, whose bounds need no solve
+            if e.rounded_away and not exact_solver.may_take_over(mdp, exact):
                 raise
-            # exact policy iteration from a proper starting policy has the last word
+            singular = e
             stats["singular_in_doubles"] = chosen
-            chosen = "exact"
+            stats["singular_reason"] = e.reason
             rows = initial_policy(system, maximize)
             unsolved = Precision("none", None, "no floating values: the chain is singular")
-            solution = Solution(np.zeros(system.n_states), rows, chosen, False, unsolved)
-            exact = True
+            solution = Solution(np.zeros(system.n_states), rows, "exact", False, unsolved)
+            if exact_solver.may_take_over(mdp, exact):
+                chosen = "exact"
+            else:
+                chosen = stats["singular_solved_by"] = "ii"
+                solution = interval_iteration(system, maximize, epsilon, FALLBACK_ITERATIONS)
         stats["solve_seconds"] = time.perf_counter() - clock
         stats.update(solution.stats)
         precision = solution.precision
@@ -170,7 +182,7 @@ def until(
 
     exact_values: list[Fraction] | None = None
     certified = None
-    if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
+    if exact or chosen == "exact" or (exact is None and exact_solver.worth_trying(mdp, system)):
         clock = time.perf_counter()
         budget = None if exact else exact_solver.AUTO_EXACT_BUDGET
         try:
@@ -180,6 +192,20 @@ def until(
         stats["exact_seconds"] = time.perf_counter() - clock
     elif exact is None and mdp.exact is not None:
         stats["exact_skipped"] = exact_solver.skipped_by_size(system)
+    if chosen == "exact" and certified is None:  # beyond the default's budget
+        assert singular is not None
+        if singular.rounded_away:
+            why = stats.get("exact_skipped", "")
+            hint = f"the default's exact attempt stopped: {why}" if why else singular.hint
+            raise RidegenError(singular.message, hint=hint)
+        chosen = stats["singular_solved_by"] = "ii"
+        solution = interval_iteration(system, maximize, epsilon, FALLBACK_ITERATIONS)
+        stats.update(solution.stats)
+        precision = solution.precision
+        values[system.states] = solution.values
+        rows = solution.rows
+    elif chosen == "exact":
+        stats["singular_solved_by"] = "exact"
     if certified is not None:
         stats["exact_improvements"] = certified.improvements
         rows = certified.rows

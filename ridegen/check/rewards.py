@@ -166,23 +166,26 @@ def reachability_reward(
     system = replace(
         system, to_yes=costs, data_error=DataError(system.data_error.matrix, 3 * ROUNDING)
     )
+    singular: SingularChain | None = None
     try:
         solution = policy_iteration(system, maximize, rows, rewards=True)
-    except SingularChain:
+    except SingularChain as e:
         decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
         if not (exact_solver.may_take_over(mdp, exact) and decimal):
             raise
-        # exact policy iteration from the (proper) starting policy has the last word
+        # exact policy iteration from the (proper) starting policy has the last word, within
+        # the default's budget unless --exact
+        singular = e
         stats["singular_in_doubles"] = "pi"
+        stats["singular_reason"] = e.reason
         precision = Precision("none", None, "no floating values: the chain is singular")
-        exact = True
     else:
         rows = solution.rows
         precision = solution.precision
         values[system.states] = solution.values
         stats.update(solution.stats, solve_seconds=time.perf_counter() - clock)
     exact_values: list[Fraction | float] | None = None
-    if exact or (exact is None and exact_solver.worth_trying(mdp, system)):
+    if exact or singular is not None or (exact is None and exact_solver.worth_trying(mdp, system)):
         clock = time.perf_counter()
         certified = _exact(mdp, target, system, risky, rewards, rows, maximize, exact, stats)
         stats["exact_seconds"] = time.perf_counter() - clock
@@ -192,6 +195,10 @@ def reachability_reward(
             exact_values = exact_solver.all_values(certified, system, outside)
             values = np.array([float(v) for v in exact_values])
             precision = exact_solver.precision(certified)
+        elif singular is not None:  # beyond the default's budget: no values at all
+            why = stats.get("exact_skipped", "")
+            hint = f"the default's exact attempt stopped: {why}" if why else singular.hint
+            raise RidegenError(singular.message, hint=hint)
     elif exact is None and mdp.exact is not None:
         stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     policy[system.states] = system.choices[rows]
