@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import random
+from fractions import Fraction
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import MODELS, REFERENCE, run
 
@@ -176,3 +180,35 @@ def test_a_state_listed_twice_in_the_states_file_is_refused(tmp_path: Path) -> N
     model = write_fig3(tmp_path, sta=FIG3_STA.replace("3:(3)", "3:(3)\n3:(2)"))
     code, _, err = run("check", str(model), "--prop", 'Pmax=? [ F "R2" ]')
     assert code == 2 and "fig3.sta:6:1: error: state 3 has a second line" in err, err
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_sums_to_one_as_fractions_say(seed: int) -> None:
+    """In int64 over a common denominator where it fits, with Fractions where not (a prime
+    denominator of 2^61 - 1), the same answer as summing Fractions choice by choice."""
+    from ridegen.prism.explicit import _sum_to_one
+
+    rng = random.Random(seed)
+    denominators = [10**6, 7, 3 * 2**40] if seed % 2 else [2**61 - 1, 10**18, 9]
+    choices = []
+    for _ in range(200):
+        d = rng.choice(denominators)
+        parts = sorted(rng.sample(range(1, d), rng.randint(0, 3)))
+        cuts = [0, *parts, d]
+        choice = [Fraction(b - a, d) for a, b in itertools.pairwise(cuts) if b > a]
+        if rng.random() < 0.1:
+            choice[-1] += Fraction(1, d)  # off by one part
+        choices.append(choice)
+    distinct = sorted({f for choice in choices for f in choice})
+    index = {f: k for k, f in enumerate(distinct)}
+    codes = np.array([index[f] for choice in choices for f in choice], dtype=np.int64)
+    starts = np.cumsum([0] + [len(choice) for choice in choices])
+    expected = all(sum(choice) == 1 for choice in choices)
+    assert _sum_to_one(distinct, codes, starts) == expected
+    fixed = [
+        choice if sum(choice) == 1 else [*choice[:-1], 1 - sum(choice[:-1])] for choice in choices
+    ]
+    distinct = sorted({f for choice in fixed for f in choice})
+    index = {f: k for k, f in enumerate(distinct)}
+    codes = np.array([index[f] for choice in fixed for f in choice], dtype=np.int64)
+    assert _sum_to_one(distinct, codes, starts)

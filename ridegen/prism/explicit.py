@@ -12,6 +12,7 @@ distribution sums to exactly 1, and otherwise as floats within PRISM's tolerance
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from dataclasses import dataclass
 from fractions import Fraction
@@ -187,28 +188,34 @@ class _Reader:
         if len(missing):
             raise source.error(f"state {int(missing[0])} has no transitions", 1, 1)
         first = np.flatnonzero(new_choice)
-        action_of_line = [rows.actions[k] for k in order[first].tolist()]
-        for k, start in enumerate(first.tolist()):
-            stop = int(first[k + 1]) if k + 1 < len(first) else len(s)
-            names = {rows.actions[j] for j in order[start:stop].tolist()}
-            if len(names) > 1:
-                line = int(rows.lines[order[start]])
-                raise source.error("the transitions of one choice name different actions", line, 1)
-        action_index: dict[str, int] = {}
-        choice_action = np.asarray(
-            [action_index.setdefault(a, len(action_index)) for a in action_of_line],
-            dtype=np.int32,
-        )
-        fractions = [self._probability(rows.texts[k], int(rows.lines[k])) for k in order.tolist()]
         transition_start = np.r_[first, len(s)].astype(np.int64)
-        probability = np.array([float(f) for f in fractions])
-        exact = self._exact(fractions, transition_start, probability, rows.lines[order])
+        # actions and probabilities by their distinct texts: a model has few of them
+        action_code, action_names = _codes(rows.actions)
+        code = action_code[order]
+        mixed = code != np.repeat(code[first], np.diff(transition_start))
+        if mixed.any():
+            line = int(rows.lines[order][np.argmax(mixed)])
+            raise source.error("the transitions of one choice name different actions", line, 1)
+        of_choice = code[first]  # actions numbered in the order the choices first take them
+        used, first_use = np.unique(of_choice, return_index=True)
+        by_use = used[np.argsort(first_use)]
+        rank = np.zeros(len(action_names), dtype=np.int32)
+        rank[by_use] = np.arange(len(by_use), dtype=np.int32)
+        choice_action = rank[of_choice]
+        actions = tuple(action_names[a] for a in by_use.tolist())
+        text_code, texts = _codes(rows.texts)
+        _, first_seen = np.unique(text_code, return_index=True)  # each text's first line
+        lines = rows.lines[first_seen].tolist()
+        distinct = [self._probability(x, n) for x, n in zip(texts, lines, strict=True)]
+        codes = text_code[order]
+        probability = np.array([float(f) for f in distinct])[codes]
+        exact = self._exact(distinct, codes, transition_start, probability, rows.lines[order])
         choice_start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=choice_start[1:])
         return MDP(
             choice_start=choice_start,
             choice_action=choice_action,
-            actions=tuple(action_index),
+            actions=actions,
             transition_start=transition_start,
             transition_target=t,
             transition_probability=probability,
@@ -233,11 +240,13 @@ class _Reader:
 
     def _exact(
         self,
-        fractions: list[Fraction],
+        distinct: list[Fraction],
+        codes: np.ndarray,
         starts: np.ndarray,
         probability: np.ndarray,
         lines: np.ndarray,
     ) -> ExactProbabilities | None:
+        """The exact probabilities (``distinct[codes]``) where every choice sums to exactly 1."""
         sums = np.add.reduceat(probability, starts[:-1])
         bad = np.abs(sums - 1.0) > SUM_TOLERANCE
         if bad.any():
@@ -247,9 +256,9 @@ class _Reader:
                 int(lines[starts[c]]),
                 1,
             )
-        exact_sums = [sum(fractions[a:b], Fraction(0)) for a, b in itertools.pairwise(starts)]
-        if all(total == 1 for total in exact_sums):
-            return ExactProbabilities.from_fractions(fractions)
+        if _sum_to_one(distinct, codes, starts):
+            packed = ExactProbabilities.from_fractions(distinct)
+            return ExactProbabilities(packed.numerator[codes], packed.denominator[codes])
         # Decimals that do not add up to exactly 1 (0.3333333333333333 three times): floats,
         # normalised within PRISM's tolerance, and no exact results.
         probability /= np.repeat(sums, np.diff(starts))
@@ -350,3 +359,30 @@ class _Reader:
             for k, name in enumerate(names)
         )
         return variables, values
+
+
+def _codes(texts: list[str]) -> tuple[np.ndarray, list[str]]:
+    """Each text's number among the distinct texts (in order of first appearance)."""
+    number: dict[str, int] = {}
+    codes = np.fromiter(
+        (number.setdefault(x, len(number)) for x in texts), dtype=np.int64, count=len(texts)
+    )
+    return codes, list(number)
+
+
+def _sum_to_one(distinct: list[Fraction], codes: np.ndarray, starts: np.ndarray) -> bool:
+    """Whether every choice's fractions sum to exactly 1: in int64 over a common denominator
+    where it and the sums fit (decimals: a power of ten), else with Fractions per choice."""
+    widest = max(int(np.diff(starts).max(initial=0)), 1)
+    common = 1
+    for f in distinct:
+        common = math.lcm(common, f.denominator)
+        if common * widest >= 1 << 63:
+            break
+    if common * widest < 1 << 63:
+        scaled = np.array([f.numerator * (common // f.denominator) for f in distinct], np.int64)
+        return bool(np.all(np.add.reduceat(scaled[codes], starts[:-1]) == common))
+    fractions = [distinct[k] for k in codes.tolist()]
+    return all(
+        sum(fractions[a:b], Fraction(0)) == 1 for a, b in itertools.pairwise(starts.tolist())
+    )
