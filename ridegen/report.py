@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import re
 import textwrap
 from collections.abc import Iterator
@@ -87,6 +88,8 @@ def precision_claim(result: PropertyResult) -> str:
     precision = result.precision
     if precision is None:
         return "floating point"
+    if precision.bound is not None and not math.isfinite(precision.bound):
+        return "error not bounded"
     if precision.kind in ("sound", "verified") and precision.bound is not None:
         return f"error <= {precision.bound:.1e}"
     if precision.kind == "policy" and precision.bound is not None:

@@ -740,6 +740,39 @@ def test_a_chain_too_ill_conditioned_for_doubles_is_solved_exactly_or_bounded(
     assert note in out and "interval iteration bounded the values instead" in out
 
 
+FREE_REGION = """mdp
+module robot
+  x : [0..100] init 0;
+  y : [0..100] init 0;
+  [east]  x<100 -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,100)) + 0.1:true;
+  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
+  [north] y<100 -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,100)) + 0.1:true;
+  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
+endmodule
+label "goal" = x=100 & y=100;
+rewards "r2" x>y : 1; endrewards
+"""
+
+
+def test_values_whose_error_doubles_cannot_bound_say_so(tmp_path: Path) -> None:
+    """Rmin through a free region (reward 1 only where x > y): policy iteration takes a policy
+    that dawdles there for free, whose expected steps are beyond what doubles can bound. Its
+    values are plausible (and Storm's), so they are given, but as the policy's values with
+    no error bound -- not "verified, error <= inf"."""
+    model = tmp_path / "free.nm"
+    model.write_text(FREE_REGION)
+    prop = 'R{"r2"}min=? [ F "goal" ]'
+    code, out, err = run("check", str(model), "--prop", prop, "--policy", "none", "--json", "-")
+    assert code == 0, err
+    entry = json.loads(out)["properties"][0]
+    assert entry["precision_kind"] == "policy" and entry["precision_bound"] == float("inf")
+    assert "the values' own error is not bounded" in entry["precision"]
+    code, out, _ = run("check", str(model), "--prop", prop, "--policy", "none")
+    assert "(error not bounded)" in out
+    theirs = storm_values_by_valuation(model, prop)[(("x", 0), ("y", 0))]
+    assert entry["result"] == pytest.approx(theirs, rel=1e-9)
+
+
 @pytest.mark.parametrize("epsilon", ["0", "1", "inf", "nan", "NaN", "-1e-3", "x"])
 def test_epsilon_outside_the_open_unit_interval_is_refused(epsilon: str) -> None:
     code, out, err = run("check", str(MODELS / "fig3.nm"), str(MODELS / "fig3.pctl"),

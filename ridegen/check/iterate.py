@@ -365,6 +365,14 @@ def _reaching(system: MaybeSystem, rewards: bool) -> MaybeSystem:
     return replace(system, to_yes=(~system.closed).astype(np.float64))
 
 
+def _impossible(x: np.ndarray, rewards: bool) -> bool:
+    """Values that no chain has (a negative expected reward, a probability beyond [0, 1]): a
+    solve whose error could not be bounded gave noise (a queue model: -5.6e17)."""
+    if rewards:
+        return bool(np.any(x < -1e-9 * np.max(np.abs(x), initial=1.0)))
+    return bool(np.any((x < -1e-6) | (x > 1.0 + 1e-6)))
+
+
 def policy_iteration_statement(
     solver: str, error_bound: float, residual: float, converged: bool, rounds: int
 ) -> str:
@@ -439,7 +447,7 @@ def policy_iteration(
         if sure_only or not improve.any() or iterations >= max_iterations:
             # the values refined in extended precision have the last word
             x, error_bound = solver.certify(x, rhs)
-            if not np.isfinite(error_bound):
+            if not np.isfinite(error_bound) and _impossible(x, rewards):
                 raise SingularChain(
                     "the values cannot be computed in floating point: the chain of the chosen "
                     "policy is too ill-conditioned for doubles (its expected steps, beyond "
@@ -559,7 +567,14 @@ def sure_switch(
 
 def optimality_precision(statement: str, error_bound: float, optimality: Optimality) -> Precision:
     """``verified`` with a bound on the distance to the optimum, or ``policy`` (the bound holds
-    for the policy's values only) where no certificate was found."""
+    for the policy's values only) where no certificate was found or the values' own error is
+    not bounded (a bound on the optimum's distance from them would say nothing)."""
+    if not np.isfinite(error_bound):
+        statement += (
+            "; the values' own error is not bounded (their chain's expected steps are beyond "
+            "what doubles can bound): use the exact mode"
+        )
+        return Precision("policy", error_bound, statement)
     if np.isfinite(optimality.bound):
         if optimality.sweeps and optimality.guess is not None:
             how = (
