@@ -20,7 +20,7 @@ from ridegen.check.rewards import policy_reward_values
 from ridegen.errors import SourceText
 from ridegen.files import read_source
 from ridegen.pctl import parse_property_text
-from ridegen.prism import load_model
+from ridegen.prism import Model, load_model
 
 
 @pytest.mark.parametrize(
@@ -167,6 +167,19 @@ endrewards
 """
 
 
+def assert_within_of_storms_exact(
+    path: Path, text: str, model: Model, values: np.ndarray, bound: float
+) -> None:
+    """Every state's value within ``bound`` of Storm's exact engine's, as Fractions."""
+    theirs = storm_values_by_valuation(path, text, exact=True)
+    like = next(iter(theirs))
+    mdp = model.mdp
+    names = [v.name for v in mdp.variables]
+    for state in range(mdp.n_states):
+        expected = theirs[valuation_key(names, mdp.state_values[state].tolist(), like)]
+        assert abs(Fraction(float(values[state])) - expected) <= bound, state
+
+
 def test_rmin_starts_from_a_policy_doubles_can_solve(tmp_path: Path) -> None:
     """Rmin's policy iteration started from the breadth-first attractor, which took "slow" at
     s=6 (the first choice closer to the target): its chain's solve gave -1.2e16, and the
@@ -180,12 +193,7 @@ def test_rmin_starts_from_a_policy_doubles_can_solve(tmp_path: Path) -> None:
     assert result.reward is not None and result.values is not None
     bound = result.reward.precision.bound
     assert result.reward.precision.kind == "verified" and bound < 1.0
-    theirs = storm_values_by_valuation(path, text, exact=True)
-    like = next(iter(theirs))
-    names = [v.name for v in model.mdp.variables]
-    for state in range(model.mdp.n_states):
-        expected = theirs[valuation_key(names, model.mdp.state_values[state].tolist(), like)]
-        assert abs(Fraction(float(result.values[state])) - expected) <= bound, state
+    assert_within_of_storms_exact(path, text, model, result.values, bound)
     assert result.values[0] == pytest.approx(9809649.0, rel=1e-6)
     assert model.mdp.action_of(int(result.reward.policy[6])) == "fast"
 
@@ -228,12 +236,7 @@ def test_rmin_gains_within_rounding_do_not_switch_into_a_free_loop(tmp_path: Pat
     assert result.reward is not None and result.values is not None
     bound = result.reward.precision.bound
     assert result.reward.precision.kind == "verified" and bound < 1e-9
-    theirs = storm_values_by_valuation(path, text, exact=True)
-    like = next(iter(theirs))
-    names = [v.name for v in model.mdp.variables]
-    for state in range(model.mdp.n_states):
-        expected = theirs[valuation_key(names, model.mdp.state_values[state].tolist(), like)]
-        assert abs(Fraction(float(result.values[state])) - expected) <= bound, state
+    assert_within_of_storms_exact(path, text, model, result.values, bound)
     assert Fraction(float(result.values[model.mdp.initial_state])) == pytest.approx(
         Fraction(26, 3), abs=1e-12
     )
