@@ -576,17 +576,20 @@ def optimality_precision(statement: str, error_bound: float, optimality: Optimal
         )
         return Precision("policy", error_bound, statement)
     if np.isfinite(optimality.bound):
-        if optimality.sweeps and optimality.guess is not None:
-            how = (
-                f"by a guess {optimality.guess:.0e} above the values, which "
-                f"{optimality.sweeps} sweeps of value iteration proved an upper bound, rounded "
-                "safely"
-            )
-        elif optimality.sweeps:
-            how = f"by {optimality.sweeps} sweeps of value iteration bounding it, rounded safely"
-        if optimality.sweeps and optimality.reason:
-            how += f"; the expected steps are not bounded: {optimality.reason}"
-        if not optimality.sweeps:
+        if optimality.sweeps:
+            if optimality.guess is not None:
+                how = (
+                    f"by a guess {optimality.guess:.0e} above the values, which "
+                    f"{optimality.sweeps} sweeps of value iteration proved an upper bound, "
+                    "rounded safely"
+                )
+            else:
+                how = (
+                    f"by {optimality.sweeps} sweeps of value iteration bounding it, rounded safely"
+                )
+            if optimality.reason:
+                how += f"; the expected steps are not bounded: {optimality.reason}"
+        else:
             how = (
                 f"no choice gains more than {optimality.gain:.1e} a step, over at most "
                 f"{optimality.steps:.3g} expected steps"

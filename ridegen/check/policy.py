@@ -97,6 +97,12 @@ class SingularChain(RidegenError):
         # the doubles lost a probability, so no floating method can bound the model's values
         self.rounded_away = rounded_away
 
+    def after_exact(self, stats: dict) -> RidegenError:
+        """The error once the default's exact attempt gave up too (its reason in ``stats``)."""
+        why = stats.get("exact_skipped")
+        hint = f"the default's exact attempt stopped: {why}" if why else self.hint
+        return RidegenError(self.message, hint=hint)
+
 
 @dataclass(frozen=True)
 class DataError:

@@ -195,9 +195,7 @@ def until(
     if chosen == "exact" and certified is None:  # beyond the default's budget
         assert singular is not None
         if singular.rounded_away:
-            why = stats.get("exact_skipped", "")
-            hint = f"the default's exact attempt stopped: {why}" if why else singular.hint
-            raise RidegenError(singular.message, hint=hint)
+            raise singular.after_exact(stats)
         chosen = stats["singular_solved_by"] = "ii"
         solution = interval_iteration(system, maximize, epsilon, FALLBACK_ITERATIONS)
         stats.update(solution.stats)

@@ -196,9 +196,7 @@ def reachability_reward(
             values = np.array([float(v) for v in exact_values])
             precision = exact_solver.precision(certified)
         elif singular is not None:  # beyond the default's budget: no values at all
-            why = stats.get("exact_skipped", "")
-            hint = f"the default's exact attempt stopped: {why}" if why else singular.hint
-            raise RidegenError(singular.message, hint=hint)
+            raise singular.after_exact(stats)
     elif exact is None and mdp.exact is not None:
         stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     policy[system.states] = system.choices[rows]
