@@ -59,7 +59,7 @@ LAYER_STATES = 2048
 """About as many state expansions as the fixed cost of one breadth-first layer."""
 
 WINDOW_MIN, WINDOW_MAX = 256, 1 << 16
-"""The sizes of the windows of keys expanded at once from small frontiers (``_expand_window``)."""
+"""The sizes in states of the windows expanded around small frontiers (``_expand_window``)."""
 
 SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not sum to one
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
