@@ -78,8 +78,9 @@ def check_writable(path: str | os.PathLike[str]) -> None:
         _destination(path)
 
 
-def _destination(path: str | os.PathLike[str]) -> tuple[Path, os.stat_result | None]:
-    """The path, and what exists there (None if nothing); a folder or a missing one refused."""
+def _destination(path: str | os.PathLike[str]) -> tuple[Path, Path, os.stat_result | None]:
+    """The path, the file it names (through symbolic links), and what exists there (None if
+    nothing); a folder or a missing one refused."""
     target = Path(path)
     if target.is_dir() or str(path).endswith(("/", os.sep)):
         raise RidegenError(f"cannot write '{path}': it names a folder, not a file")
@@ -89,12 +90,11 @@ def _destination(path: str | os.PathLike[str]) -> tuple[Path, os.stat_result | N
         existing = None
     except OSError as e:
         raise RidegenError(f"cannot write '{target}': {e.strerror}") from None
-    if existing is None or stat.S_ISREG(existing.st_mode):
-        directory = Path(os.path.realpath(target)).parent
-        if not directory.is_dir():
-            folder = directory if target.is_symlink() else target.parent
-            raise RidegenError(f"cannot write '{target}': folder '{folder}' does not exist")
-    return target, existing
+    real = Path(os.path.realpath(target))
+    if (existing is None or stat.S_ISREG(existing.st_mode)) and not real.parent.is_dir():
+        folder = real.parent if target.is_symlink() else target.parent
+        raise RidegenError(f"cannot write '{target}': folder '{folder}' does not exist")
+    return target, real, existing
 
 
 @contextlib.contextmanager
@@ -109,7 +109,7 @@ def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
         yield sys.stdout
         sys.stdout.flush()
         return
-    target, existing = _destination(path)
+    target, real, existing = _destination(path)
     if existing is not None and not stat.S_ISREG(existing.st_mode):
         try:
             special = open(target, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
@@ -118,7 +118,6 @@ def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
         with special:
             yield special
         return
-    real = Path(os.path.realpath(target))
     try:
         fd, temporary = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=real.parent)
     except OSError as e:

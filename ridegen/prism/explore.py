@@ -162,10 +162,11 @@ class _Window:
             if inside.any():
                 return False
             self.avoid = None
+        up = down = np.zeros(len(low), dtype=bool)
         if seen is not None:
             up = (low > seen[0]) | (high > seen[1])
             down = (low < seen[0]) | (high < seen[1])
-        if seen is None or not np.any(up | down):  # no way known: every way
+        if not np.any(up | down):  # no way known: every way
             up = down = (low > self.first) | (high + 1 < self.end)
         if 2 * math.prod((high - low + 1).tolist()) > self.size:
             return False
@@ -736,11 +737,11 @@ class _Explorer:
         has one small layer after another, each costing numpy's fixed overhead. Every state
         of the window (a box of values around the frontier, see :class:`_Window`) is expanded;
         as long as the layers stay inside the window, they are what breadth-first search would
-        find, layer by
-        layer: its distances in the window's graph. The layers are taken up to the first that
-        reaches a state outside the window, with the state limit checked after each as the
-        search does. As in :meth:`_enumerate_rest`, an error, a warning or exact arithmetic
-        given up anywhere in the window discards it (None), and the search expands the layer.
+        find, layer by layer: its distances in the window's graph. The layers are taken up to
+        the first that reaches a state outside the window, with the state limit checked after
+        each as the search does. As in :meth:`_enumerate_rest`, an error, a warning or exact
+        arithmetic given up anywhere in the window discards it (None), and the search expands
+        the layer.
         Returns the next frontier and the number of layers done.
         """
         layout = self.layout
