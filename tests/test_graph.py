@@ -114,6 +114,40 @@ def test_layers_in_numpy_and_entry_by_entry_agree_with_storm(
     np.testing.assert_array_equal(one, storm_prob01(storm_mdp(mdp, phi, psi), phi, psi, True)[1])
 
 
+def restricted(mdp: MDP, allowed: np.ndarray) -> MDP:
+    """``mdp`` with only the ``allowed`` choices; a state left without any gets a self-loop
+    (which, like having no choice, never reaches anything)."""
+    choices = []
+    for state in range(mdp.n_states):
+        own = [c for c in range(mdp.choice_start[state], mdp.choice_start[state + 1]) if allowed[c]]
+        for c in own:
+            start, stop = mdp.transition_start[c], mdp.transition_start[c + 1]
+            targets = mdp.transition_target[start:stop].tolist()
+            probabilities = mdp.transition_probability[start:stop].tolist()
+            choices.append((state, "kept", dict(zip(targets, probabilities, strict=True))))
+        if not own:
+            choices.append((state, "stuck", {state: 1.0}))
+    return MDP.from_choices(mdp.n_states, choices, 0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_max_one_over_allowed_choices_is_that_of_the_restricted_model(seed: int) -> None:
+    """Prob1E with ``allowed`` (Rmin's states of reward 0 use it) equals Prob1E of the model
+    that has only those choices, whose own Prob1E the tests above compare with Storm's."""
+    rng = np.random.default_rng(3000 + seed)
+    for case in range(40):
+        n = int(rng.integers(1, 120))
+        mdp = random_mdp(rng, n, max_choices=int(rng.integers(1, 5)))
+        phi, psi = random_sets(rng, n, eventually=case % 2 == 0)
+        allowed = rng.random(mdp.n_choices) < rng.uniform(0.2, 1.0)
+        expected = prob1e(restricted(mdp, allowed), phi, psi)
+        np.testing.assert_array_equal(prob1e(mdp, phi, psi, allowed=allowed), expected)
+        np.testing.assert_array_equal(
+            prob1e(mdp, phi, psi, allowed=np.ones(mdp.n_choices, dtype=bool)),
+            prob1e(mdp, phi, psi),
+        )
+
+
 def test_empty_and_full_sets() -> None:
     mdp = fig3()
     n = mdp.n_states

@@ -173,8 +173,15 @@ def prob1a(
     return ~backward_reachable(mdp, phi & ~psi, zero)
 
 
-def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None) -> np.ndarray:
-    """States where some scheduler gives phi U psi probability 1 (Pmax = 1).
+def prob1e(
+    mdp: MDP,
+    phi: np.ndarray,
+    psi: np.ndarray,
+    stats: dict | None = None,
+    allowed: np.ndarray | None = None,
+) -> np.ndarray:
+    """States where some scheduler gives phi U psi probability 1 (Pmax = 1); with ``allowed``
+    (a mask over the choices), some scheduler taking only those choices.
 
     The nested fixpoint of de Alfaro / Storm's ``performProb1E``: keep the states ``U`` that can
     reach psi through phi using only choices whose successors all stay in ``U``; shrink ``U``
@@ -191,8 +198,12 @@ def prob1e(mdp: MDP, phi: np.ndarray, psi: np.ndarray, stats: dict | None = None
     graph = incoming(mdp)
     choice_state = mdp.choice_state
     current = np.ones(mdp.n_states, dtype=bool)
-    outside = np.zeros(mdp.n_choices, dtype=np.int64)
-    safe_choices = np.diff(mdp.choice_start).astype(np.int64)
+    if allowed is None:
+        outside = np.zeros(mdp.n_choices, dtype=np.int64)
+        safe_choices = np.diff(mdp.choice_start).astype(np.int64)
+    else:  # a choice not allowed counts as one already unsafe
+        outside = (~allowed).astype(np.int64)
+        safe_choices = np.bincount(mdp.choice_state[allowed], minlength=mdp.n_states)
     rounds = 0
     layers = 0
     while True:
