@@ -672,15 +672,20 @@ def json_number(value: float | None) -> float | str | None:
 
 
 def precomputation(result: PropertyResult) -> dict[str, int]:
-    """The sizes PRISM logs: yes/no/maybe for probabilities, target/inf/maybe for rewards."""
+    """The sizes PRISM logs: yes/no/maybe for probabilities, target/inf/maybe for rewards; and
+    for rewards "zero", the maybe states the graph alone shows to be worth 0, where there are
+    any (PRISM solves them with the rest)."""
     if result.reach is not None:
         reach = result.reach
         return {"yes": int(reach.yes.sum()), "no": int(reach.no.sum()),
                 "maybe": int(reach.maybe.sum())}  # fmt: skip
     assert result.reward is not None
     reward = result.reward
-    return {"target": int(reward.target.sum()), "inf": int(reward.infinite.sum()),
-            "maybe": int(reward.maybe.sum())}  # fmt: skip
+    sizes = {"target": int(reward.target.sum()), "inf": int(reward.infinite.sum()),
+             "maybe": int(reward.maybe.sum())}  # fmt: skip
+    if reward.zero is not None and reward.zero.any():
+        sizes["zero"] = int(reward.zero.sum())
+    return sizes
 
 
 def strategy_text(result: PropertyResult) -> str:

@@ -9,11 +9,12 @@ import sys
 from fractions import Fraction
 from pathlib import Path
 
+import numpy as np
 import pydot
 import pytest
 from check_models import STAY_OR_GO
-from conftest import MODELS, PROJECT, REFERENCE, check_json, run
-from references import QVBS, qvbs_reference, storm_values_by_valuation
+from conftest import FREE_REGION, MODELS, PROJECT, REFERENCE, check_json, run
+from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
 from ridegen.files import read_source
 from ridegen.prism import load_model
@@ -740,37 +741,33 @@ def test_a_chain_too_ill_conditioned_for_doubles_is_solved_exactly_or_bounded(
     assert note in out and "interval iteration bounded the values instead" in out
 
 
-FREE_REGION = """mdp
-module robot
-  x : [0..100] init 0;
-  y : [0..100] init 0;
-  [east]  x<100 -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,100)) + 0.1:true;
-  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
-  [north] y<100 -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,100)) + 0.1:true;
-  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
-endmodule
-label "goal" = x=100 & y=100;
-rewards "r2" x>y : 1; endrewards
-"""
-
-
-def test_values_whose_error_doubles_cannot_bound_say_so(tmp_path: Path) -> None:
-    """Rmin through a free region (reward 1 only where x > y): policy iteration takes a policy
-    that dawdles there for free, whose expected steps are beyond what doubles can bound. Its
-    values are plausible (and Storm's), so they are given, but as the policy's values with
-    no error bound -- not "verified, error <= inf"."""
+def test_rmin_through_a_free_region_is_certified(tmp_path: Path) -> None:
+    """Rmin through a free region (reward 1 only where x > y): the states far from the
+    diagonal are worth 1e-30 to 1e-74 (the chance of ever slipping across it), and every
+    choice there is within rounding of the best. Policy iteration chased those gains one state
+    a round for 60 rounds, into a policy that dawdles for 10^17 steps, whose values' error
+    doubles could not bound ("error not bounded"). Now such gains are negligible, the top row
+    (free, leading to the goal) is decided by the graph, and the certificate clips its bound
+    at 0: verified, and Storm's values everywhere."""
     model = tmp_path / "free.nm"
     model.write_text(FREE_REGION)
     prop = 'R{"r2"}min=? [ F "goal" ]'
     code, out, err = run("check", str(model), "--prop", prop, "--policy", "none", "--json", "-")
     assert code == 0, err
     entry = json.loads(out)["properties"][0]
-    assert entry["precision_kind"] == "policy" and entry["precision_bound"] == float("inf")
-    assert "the values' own error is not bounded" in entry["precision"]
-    code, out, _ = run("check", str(model), "--prop", prop, "--policy", "none")
-    assert "(error not bounded)" in out
-    theirs = storm_values_by_valuation(model, prop)[(("x", 0), ("y", 0))]
-    assert entry["result"] == pytest.approx(theirs, rel=1e-9)
+    assert entry["precision_kind"] == "verified" and entry["precision_bound"] < 1e-9
+    assert entry["precomputation"] == {"target": 1, "inf": 0, "maybe": 10200, "zero": 100}
+    mdp = load_model(read_source(str(model))).mdp
+    assert mdp.state_values is not None
+    names = [v.name for v in mdp.variables]
+    theirs = storm_values_by_valuation(model, prop)
+    like = next(iter(theirs))
+    values = entry["values"]
+    for row, value in zip(mdp.state_values.tolist(), values, strict=True):
+        expected = theirs[valuation_key(names, row, like)]
+        assert abs(value - expected) <= entry["precision_bound"] + 1e-12 * max(expected, 1.0)
+    top = mdp.state_values[:, names.index("y")] == 100
+    assert all(values[s] == 0.0 for s in np.flatnonzero(top))
 
 
 @pytest.mark.parametrize("epsilon", ["0", "1", "inf", "nan", "NaN", "-1e-3", "x"])

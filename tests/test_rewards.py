@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from check_models import CountingMatrix, wait_or_go
-from conftest import ZERO_LOOP, run
+from conftest import FREE_REGION, ZERO_LOOP, run
 from generators import random_reward_model
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
+from ridegen.check import iterate, optimality
 from ridegen.check.bounded import cumulative_reward, instantaneous_reward
 from ridegen.check.checker import Options, check_property
 from ridegen.check.rewards import policy_reward_values
@@ -109,9 +110,10 @@ def test_zero_reward_loops_do_not_trap_rmin() -> None:
     assert np.isinf(result.values[0]) and result.values[2] == 0.0
 
 
-# A and B may pass the robot back and forth for free, for ever. Starting from A: exit (1) and
-# B: exit5 (5), the look-ahead finds 0 everywhere, and at B toA (first) ties with exit0: taking
-# the first tied row would make A -> B -> A a free loop that never reaches "goal".
+# A and B may pass the robot back and forth for free, for ever. Starting from A: exit (2) and
+# B: exit5 (5), the look-ahead finds 1 everywhere, and at B toA (first) ties with exit0 (1):
+# taking the first tied row would make A -> B -> A a free loop that never reaches "goal". (With
+# exit0 free, A and B would be worth 0, decided by the graph before any iteration.)
 TIED_FREE_LOOP = """mdp
 module m
   s : [0..2] init 0;
@@ -124,8 +126,9 @@ module m
 endmodule
 label "goal" = s=2;
 rewards "r"
-  [exit] true : 1;
+  [exit] true : 2;
   [exit5] true : 5;
+  [exit0] true : 1;
 endrewards
 """
 
@@ -133,13 +136,13 @@ endrewards
 def test_rmin_look_ahead_does_not_take_a_free_loop_for_a_tie() -> None:
     """Policy iteration's look-ahead in floating point: the tied rows that would loop are
     replaced by tied rows that reach the target, so the policy stays proper (else its chain
-    would be singular), and the minimum 0 is attained by A -> B -> exit0."""
+    would be singular), and the minimum 1 is attained by A -> B -> exit0."""
     model = load_model(SourceText(TIED_FREE_LOOP, "tied.nm"))
     prop = parse_property_text('R{"r"}min=? [ F "goal" ]', model)[0]
     result = check_property(prop, Options(method="pi", exact=False))
     assert result.error is None, result.error
     assert result.reward is not None and result.reward.stats["iterations"] >= 2
-    assert result.values[0] == result.values[1] == 0.0
+    assert result.values[0] == result.values[1] == 1.0
     policy = result.reward.policy
     assert [model.mdp.action_of(int(policy[s])) for s in (0, 1)] == ["toB", "exit0"]
     assert result.precision is not None and result.precision.kind == "verified"
@@ -463,3 +466,77 @@ def test_policy_reward_values_needs_a_choice_outside_the_targets() -> None:
     policy[1] = 0  # a choice of x=0
     with pytest.raises(ValueError, match=r"no choice of state \(x=1\)"):
         policy_reward_values(mdp, state_rewards, action_rewards, target, policy)
+
+
+def free_region_rmin(**options) -> tuple[Model, object]:
+    model = load_model(SourceText(FREE_REGION, "free.nm"))
+    prop = parse_property_text('R{"r2"}min=? [ F "goal" ]', model)[0]
+    return model, check_property(prop, Options(method="pi", exact=False, **options))
+
+
+def test_rmin_leaves_gains_below_the_claimed_precision(monkeypatch) -> None:
+    """On the free region the states far above the diagonal gain 1e-30 to 1e-74 a round: real
+    gains, far below any precision claimed. Chasing them took 60 rounds, one state further
+    each, into a policy that dawdles for 10^17 steps; left alone, a few rounds suffice."""
+    _, result = free_region_rmin()
+    assert result.reward is not None and result.reward.stats["iterations"] <= 10
+    assert result.solved.precision.kind == "verified"
+    monkeypatch.setattr(iterate, "NEGLIGIBLE_GAIN", 0.0)
+    _, chased = free_region_rmin()
+    assert chased.reward is not None and chased.reward.stats["iterations"] > 40
+    assert np.max(np.abs(chased.values - result.values)) <= result.solved.precision.bound
+
+
+def test_rmin_states_of_reward_zero_are_decided_by_the_graph() -> None:
+    """The top row reaches the goal by free choices (east along it): Prob1E over the choices of
+    reward 0 decides them, exactly 0, with choices of reward 0 that reach the goal."""
+    model, result = free_region_rmin()
+    reward = result.reward
+    assert reward is not None and reward.zero is not None
+    mdp = model.mdp
+    names = [v.name for v in mdp.variables]
+    top = (mdp.state_values[:, names.index("y")] == 100) & ~reward.target
+    np.testing.assert_array_equal(reward.zero, top)
+    assert np.all(result.values[top] == 0.0)
+    state_rewards, action_rewards = model.rewards["r2"]
+    attained = policy_reward_values(mdp, state_rewards, action_rewards, reward.target,
+                                    reward.policy)  # fmt: skip
+    chosen = reward.policy[top]
+    assert np.all(state_rewards[top] + action_rewards[chosen] == 0.0)
+    assert np.all(np.abs(attained[top]) <= 1e-15)
+    assert np.max(np.abs(attained - result.values)) <= result.solved.precision.bound
+
+
+def test_rmax_states_that_cannot_earn_are_decided_by_the_graph() -> None:
+    """Rmax: from x=2 no choice of positive reward can be reached before the target."""
+    model = load_model(SourceText(ZERO_LOOP.replace("[stay] x=0", "[stay] x=0 & false"), "m.nm"))
+    prop = parse_property_text('R{"cost"}max=? [ F "done" ]', model)[0]
+    result = check_property(prop, Options(exact=False))
+    reward = result.reward
+    assert reward is not None and reward.zero is not None
+    assert np.flatnonzero(reward.zero).tolist() == [2] and result.values[2] == 0.0
+    # x=0: try (1), then x=1 pays 4 (the maximum) or goes back: 1 + (4 + 0) / 2 ... = 3
+    assert result.values[0] == pytest.approx(3.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("path", ["steps", "guess"])
+def test_rmin_certificate_clips_its_bound_at_zero(path: str, monkeypatch) -> None:
+    """The certificate's lower bound v - c W, or a guess v - e, is clipped at 0, where no
+    minimum lies below: the tiny states far above the diagonal, every choice within rounding
+    of the best there, then need nothing (taking their choices into W made it infinite; a
+    guess failed there). Each way alone certifies the free region; the steps without the
+    clipping do not."""
+    if path == "steps":  # no value iteration: the steps must do
+        monkeypatch.setattr(optimality, "_iterated_bound", lambda *a, **k: (np.inf, 0, None))
+    else:  # no steps: the guess must do
+        monkeypatch.setattr(optimality, "_most_steps", lambda *a, **k: "not found")
+    _, result = free_region_rmin()
+    precision = result.solved.precision
+    assert precision.kind == "verified" and precision.bound < 1e-9, precision
+    if path == "guess":
+        assert "below the values" in str(precision) and "a lower bound" in str(precision)
+        return
+    most_steps = optimality._most_steps
+    monkeypatch.setattr(optimality, "_most_steps", lambda *a: most_steps(*a[:6], room=None))
+    _, unclipped = free_region_rmin()
+    assert unclipped.solved.precision.kind == "policy"

@@ -48,6 +48,14 @@ BELLMAN_TOLERANCE = 1e-12
 """A choice counts as an improvement only if it beats the current one by more than this,
 relative to the state's value (probabilities and expected rewards alike)."""
 
+NEGLIGIBLE_GAIN = 1e-16
+"""Nor if it beats it by no more than this, absolutely (times the state's value, where that is
+above 1): no claimed precision is that fine. A map whose states far from a costly region are
+worth 1e-30 to 1e-74 (the chance of ever slipping into it) made Rmin chase such gains, real
+ones, one state further a round for 60 rounds, into policies that dawdle for 10^17 steps to
+avoid it, whose values' error could then no longer be bounded. Not relative to the largest
+value: a gain of 1e-5 at a state worth 10 beside one worth 10^12 is a real choice."""
+
 LOOKAHEAD = 30
 """Bellman steps taken from a policy's values before choosing the next policy."""
 
@@ -504,12 +512,14 @@ def _improvement(
     """Each row's Bellman step from ``x``, each state's best, and the states whose best beats
     their policy's row by more than ``tolerance`` times their own value (a tolerance relative
     to the largest value would hide gains of 1e-6 at states worth 10 behind values of 10^6
-    elsewhere)."""
+    elsewhere) and by more than :data:`NEGLIGIBLE_GAIN`."""
     with np.errstate(invalid="ignore"):  # rows of infinite reward
         q = system.q(x)
         best = system.best(q, maximize)
         sign = 1.0 if maximize else -1.0
-        improve = sign * (best - q[rows]) > tolerance * np.maximum(np.abs(x), np.abs(best))
+        gain = sign * (best - q[rows])
+        scale = np.maximum(np.abs(x), np.abs(best))
+        improve = (gain > tolerance * scale) & (gain > NEGLIGIBLE_GAIN * np.maximum(scale, 1.0))
     return q, best, improve
 
 
@@ -578,9 +588,10 @@ def optimality_precision(statement: str, error_bound: float, optimality: Optimal
     if np.isfinite(optimality.bound):
         if optimality.sweeps:
             if optimality.guess is not None:
+                side, kind = ("below", "a lower") if optimality.below else ("above", "an upper")
                 how = (
-                    f"by a guess {optimality.guess:.0e} above the values, which "
-                    f"{optimality.sweeps} sweeps of value iteration proved an upper bound, "
+                    f"by a guess {optimality.guess:.0e} {side} the values, which "
+                    f"{optimality.sweeps} sweeps of value iteration proved {kind} bound, "
                     "rounded safely"
                 )
             else:

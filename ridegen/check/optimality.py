@@ -74,7 +74,8 @@ class Optimality:
     ``bound`` is that distance over all maybe states (inf when no certificate was found:
     ``reason`` says why); ``gain`` is c, ``steps`` the largest W; where W was not found and
     value iteration bounded the optimum instead (:func:`_iterated_bound`), ``sweeps`` says how
-    many sweeps it took (``guess``: from how far above the values, if from a guess) and
+    many sweeps it took (``guess``: from how far beyond the values, if from a guess; ``below``:
+    below them, for minima) and
     ``reason`` why W was not found. ``improving`` marks the rows
     that beat their state's values by more than their rounding and ``values_error`` (the
     distance of the values from the policy's exact ones): switching to them is a sure gain.
@@ -87,6 +88,7 @@ class Optimality:
     reason: str = ""
     sweeps: int = 0
     guess: float | None = None
+    below: bool = False  # the guess lies below the values (a minimum), not above
 
 
 def _data_error(system: MaybeSystem) -> DataError:
@@ -195,12 +197,23 @@ def certify_optimality(
 
     def iterated() -> Optimality:
         sweeps = SWEEPS_PER_SOLVE * max(max_solves, 1)
-        bound, taken, guess = _iterated_bound(work, state_of, values, maximize, sweeps)
-        return Optimality(bound + final, c, np.inf, improving, "", taken, guess)
+        bound, taken, guess = _iterated_bound(work, state_of, values, maximize, sweeps, rewards)
+        return Optimality(bound + final, c, np.inf, improving, "", taken, guess, not maximize)
+
+    # how far the optimum can lie beyond a state's value at all: a bound from the steps that
+    # would go further is clipped there (minima: at 0; Pmax: at 1), and holds without them
+    v_float = np.asarray(v, dtype=np.float64)
+    if not maximize:
+        room = np.maximum(v_float, 0.0)
+    elif not rewards:
+        room = np.maximum(1.0 - v_float, 0.0)
+    else:
+        room = np.full(work.n_states, np.inf)
 
     def bounded_by(steps: np.ndarray) -> Optimality:
         most = float(steps.max(initial=0.0))
-        bound = (spread + c * most) * (1.0 + 4.0 * ROUNDING) + final
+        reach = float(np.max(np.minimum(c * steps, room), initial=0.0))
+        bound = (spread + reach) * (1.0 + 4.0 * ROUNDING) + final
         return Optimality(bound, c, most, improving)
 
     # minima: value iteration from 0 first (on road maps a tenth of one solve, and as tight
@@ -212,7 +225,7 @@ def certify_optimality(
         below = bounded_by(found) if found is not None else None
     if below is not None and below.bound <= values_error:
         return below
-    steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves)
+    steps = _most_steps(work, gain + rounding, c, rows, solver, max_solves, room)
     if isinstance(steps, str):
         if rewards and maximize:  # Rmax: no start above the optimum to iterate from
             if below is not None:
@@ -243,6 +256,7 @@ def _iterated_bound(
     values: np.ndarray,
     maximize: bool,
     max_sweeps: int,
+    rewards: bool = False,
 ) -> tuple[float, int, float | None]:
     """How far the optimum may lie beyond ``values`` by value iteration, the sweeps taken, and
     for Pmax the guess it started from (None: from 1; see :func:`_guessed_bound`).
@@ -259,9 +273,10 @@ def _iterated_bound(
     slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
     factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
     v = values.astype(np.float64)
+    ceiling = np.inf if rewards else 1.0
     sweeps = 0
     if maximize:
-        guessed, guess, sweeps = _guessed_bound(system, state_of, v, factor, max_sweeps)
+        guessed, guess, sweeps = _guessed_bound(system, state_of, v, factor, max_sweeps, True)
         if guessed is not None:
             return guessed, sweeps, guess
     x = np.full(system.n_states, 1.0 if maximize else 0.0)
@@ -276,46 +291,73 @@ def _iterated_bound(
         gap = float(np.max(sign * (x[state_of] - v), initial=0.0))
         gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(np.abs(v), initial=0.0))
         if gap > bound / 2:
-            return min(gap, bound), sweeps, None
+            bound = min(gap, bound)
+            break
         bound = gap
+    scale = max(float(np.max(np.abs(v), initial=0.0)), 1.0)
+    if not maximize and bound > GUESSES[0] * scale:
+        guessed, guess, more = _guessed_bound(
+            system, state_of, v, factor, max_sweeps - sweeps, False, ceiling
+        )
+        sweeps += more
+        if guessed is not None and guessed < bound:
+            return guessed, sweeps, guess
     return bound, sweeps, None
 
 
 GUESSES = (1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
-"""How far above the values :func:`_guessed_bound` guesses the optimum of Pmax lies."""
+"""How far beyond the values (above for Pmax, below for minima) :func:`_guessed_bound` guesses
+the optimum lies, relative to the largest value (1 for probabilities)."""
 
 GUESS_SWEEPS = 20
-"""Sweeps a guess may take to prove itself (each only lowers it)."""
+"""Sweeps a guess may take to prove itself (each only moves it towards the values)."""
 
 
 def _guessed_bound(
-    system: MaybeSystem, state_of: np.ndarray, v: np.ndarray, factor: np.ndarray, budget: int
+    system: MaybeSystem,
+    state_of: np.ndarray,
+    v: np.ndarray,
+    factor: np.ndarray,
+    budget: int,
+    maximize: bool,
+    ceiling: float = 1.0,
 ) -> tuple[float | None, float, int]:
-    """Pmax: the optimum guessed a little above the values and proved by its Bellman step
-    (optimistic value iteration, Hartmanns & Kaminski, CAV 2020): a guess u with ``T u <= u``,
-    each row rounded upwards, lies above the optimum of a system without end components. From
-    1, value iteration may need millions of sweeps where a state stays put with probability
-    1 - 1e-6; a guess needs a few. Returns the bound (None if no guess held), the guess's
-    distance above the values and the sweeps."""
-    start = np.full(system.n_states, -np.inf)
-    np.maximum.at(start, state_of, v)
-    start = np.maximum(start, 0.0)
+    """The optimum guessed a little beyond the values and proved by its Bellman step
+    (optimistic value iteration, Hartmanns & Kaminski, CAV 2020). Pmax: a guess u with
+    ``T u <= u``, each row rounded upwards, lies above the optimum of a system without end
+    components. Minima: a guess l >= 0 with ``T l >= l``, rounded downwards, lies below it
+    (``l <= T^k l``, which tends to the optimum). A guess is clipped to [0, 1] (probabilities)
+    or at 0 (rewards), so states worth less than the guess's distance prove themselves: Rmin
+    on a map whose states far from a costly region are worth 1e-30 and less, where every
+    choice there is within rounding of the best and the expected steps cannot be had. From 1
+    (Pmax) or 0 (minima), value iteration may need millions of sweeps where a state stays put
+    with probability 1 - 1e-6, or where rewards accrue over hundreds of steps; a guess needs a
+    few. Returns the bound (None if no guess held), the guess's distance from the values and
+    the sweeps."""
+    sign = 1.0 if maximize else -1.0
+    start = np.full(system.n_states, -np.inf if maximize else np.inf)
+    (np.maximum if maximize else np.minimum).at(start, state_of, v)
+    start = np.clip(start, 0.0, ceiling)
+    scale = max(float(np.max(start, initial=0.0)), 1.0)
     sweeps = 0
+    # minima come here after value iteration from 0 has stalled: the budget left is theirs
+    per_guess = GUESS_SWEEPS if maximize else max(GUESS_SWEEPS, budget // len(GUESSES))
     for slack in GUESSES:
-        u = np.minimum(start + slack, 1.0)
-        for _ in range(GUESS_SWEEPS):
+        guess = np.clip(start + sign * slack * scale, 0.0, ceiling)
+        for _ in range(per_guess):
             if sweeps >= budget:
-                return None, slack, sweeps
-            step = np.minimum(system.best(system.q(u) * factor, True), 1.0)
+                return None, slack * scale, sweeps
+            step = np.clip(system.best(system.q(guess) * factor, maximize), 0.0, ceiling)
             sweeps += 1
-            if np.all(step <= u):
-                gap = float(np.max(step[state_of] - v, initial=0.0))
+            if np.all(sign * (guess - step) >= 0.0):
+                gap = float(np.max(sign * (step[state_of] - v), initial=0.0))
                 gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(v, initial=0.0))
-                return gap, slack, sweeps
-            if np.any(step < start - slack):  # below the values: the guess cannot hold
+                return gap, slack * scale, sweeps
+            # beyond the values on the far side: the guess cannot hold
+            if np.any(sign * (step - start) < -slack * scale):
                 break
-            u = np.minimum(step, u)
-    return None, GUESSES[-1], sweeps
+            guess = np.minimum(step, guess) if maximize else np.maximum(step, guess)
+    return None, GUESSES[-1] * scale, sweeps
 
 
 def _proper_start(system: MaybeSystem, gain: np.ndarray) -> np.ndarray:
@@ -337,9 +379,17 @@ def _most_steps(
     rows: np.ndarray,
     solver: ChainSolver | None,
     max_solves: int,
+    room: np.ndarray | None = None,
 ) -> np.ndarray | str:
     """Expected steps W with ``excess_a <= c (W_s - P_a W)`` for every row and ``W_s >= 1 +
     P_a W`` for the rows that compete, in the model's exact numbers; else why not found.
+
+    The rows of a state with ``c W_s >= room_s`` need not hold: the bound v -+ c W is clipped
+    there, to 0 for minima (no value lies below it: ``T 0 >= 0``) and to 1 for Pmax, and the
+    clipped bound still solves its inequality (the Bellman step only sees the successors'
+    bounds, which clipping moves towards safety). Rmin on a map whose states far from a costly
+    region are worth 1e-30 and less: every choice there is within rounding of the best, and
+    taking them in made W infinite.
 
     ``excess`` is each row's gain plus its rounding (at most c). The rows that compete start
     as the policy ``rows`` alone (W its expected steps, from ``solver`` if given); a row that
@@ -385,6 +435,8 @@ def _most_steps(
                 return "the expected steps are beyond double precision"
             scaled = (slack - rounding) / least
             failing = ~allowed & (excess > c * scaled)
+            if room is not None:
+                failing &= (c * w / least < room)[system.row_state]
             if not failing.any():
                 return w / least * (1.0 + 4.0 * ROUNDING)
             admissions += 1

@@ -44,7 +44,7 @@ from fractions import Fraction
 import numpy as np
 
 from ridegen.check import exact as exact_solver
-from ridegen.check.graph import prob0e, prob1a, prob1e
+from ridegen.check.graph import backward_reachable, prob0e, prob1a, prob1e
 from ridegen.check.iterate import Precision, policy_iteration
 from ridegen.check.policy import (
     ROUNDING,
@@ -52,6 +52,7 @@ from ridegen.check.policy import (
     DataError,
     MaybeSystem,
     SingularChain,
+    attractor,
     chain_backward,
     induced_chain,
     maybe_system,
@@ -80,6 +81,7 @@ class RewardResult:
     method: str
     precision: Precision
     stats: dict = field(default_factory=dict)
+    zero: np.ndarray | None = None  # maybe states of value 0 by the graph alone, not solved
 
 
 def choice_rewards(mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray) -> np.ndarray:
@@ -143,18 +145,25 @@ def reachability_reward(
         policy = missing_policy(mdp, target, zero, infinite)
     else:  # every policy misses the target from there: the first choice attains infinity
         policy = np.where(infinite, mdp.choice_start[:-1], -1).astype(np.int64)
+    free = zero_reward_states(mdp, rewards, target, maybe, maximize)
+    if not maximize:
+        policy[free] = free_policy(mdp, rewards, target, free)[free]
     stats: dict = {
         "target": int(target.sum()),
         "infinite": int(infinite.sum()),
         "maybe": int(maybe.sum()),
+        "zero": int(free.sum()),
         "precomputation_seconds": time.perf_counter() - clock,
     }
-    if not maybe.any():
+    solved = maybe & ~free
+    if not solved.any():
+        if maximize:
+            policy[free] = mdp.choice_start[:-1][free]
         precision = Precision("exact", 0.0, "graph analysis alone: no state left to solve")
         exact_values = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
         return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize,
-                            "graph", precision, stats)  # fmt: skip
-    system = maybe_system(mdp, target, maybe)
+                            "graph", precision, stats, free)  # fmt: skip
+    system = maybe_system(mdp, target | free, solved)
     starts = mdp.transition_start[:-1]
     risky = np.logical_or.reduceat(infinite[mdp.transition_target], starts)[system.choices]
     rows = most_probable_policy(system, ~risky)
@@ -200,8 +209,47 @@ def reachability_reward(
     elif exact is None and mdp.exact is not None:
         stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     policy[system.states] = system.choices[rows]
+    if maximize:  # every choice gives 0 there
+        policy[free] = mdp.choice_start[:-1][free]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
-                        precision, stats)  # fmt: skip
+                        precision, stats, free)  # fmt: skip
+
+
+def zero_reward_states(
+    mdp: MDP, rewards: np.ndarray, target: np.ndarray, maybe: np.ndarray, maximize: bool
+) -> np.ndarray:
+    """The ``maybe`` states whose extremal expected reward the graph shows to be 0.
+
+    Rmin: some policy reaches the target with probability 1 by choices of reward 0 (Prob1E
+    over those choices, as in Storm's precomputation). Rmax: no policy can reach a choice of
+    positive reward before the target. Left to policy iteration, such states come out as
+    rounding noise around 0, with whatever choices the noise prefers; decided here, they are
+    exactly 0 (and not solved), with choices that attain it.
+    """
+    everywhere = np.ones(mdp.n_states, dtype=bool)
+    if maximize:
+        earning = np.zeros(mdp.n_states, dtype=bool)
+        earning[mdp.choice_state[rewards > 0]] = True
+        return maybe & ~backward_reachable(mdp, ~target, earning & ~target)
+    return maybe & prob1e(mdp, everywhere, target, allowed=rewards == 0)
+
+
+def free_policy(mdp: MDP, rewards: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Rmin's choices in the ``free`` states of :func:`zero_reward_states` (global choice
+    indices there, else -1): choices of reward 0 that stay among them and make progress to
+    the target, so that the policy reaches it with probability 1 and collects nothing."""
+    policy = np.full(mdp.n_states, -1, dtype=np.int64)
+    if not free.any():
+        return policy
+    inside = free | target
+    starts = mdp.transition_start[:-1]
+    staying = np.logical_and.reduceat(inside[mdp.transition_target], starts) & (rewards == 0)
+    system = maybe_system(mdp, target, free)
+    rows = attractor(system, staying[system.choices])
+    if np.any(rows < 0):
+        raise AssertionError("a state of Rmin 0 cannot reach the target by choices of reward 0")
+    policy[system.states] = system.choices[rows]
+    return policy
 
 
 def policy_reward_values(
