@@ -340,3 +340,19 @@ rewards "r"
   s=0 : 1;
 endrewards
 """
+
+
+def restricted(mdp: MDP, allowed: np.ndarray) -> MDP:
+    """``mdp`` with only the ``allowed`` choices; a state left without any gets a self-loop
+    (which, like having no choice, never reaches anything)."""
+    choices = []
+    for state in range(mdp.n_states):
+        own = [c for c in range(mdp.choice_start[state], mdp.choice_start[state + 1]) if allowed[c]]
+        for c in own:
+            start, stop = mdp.transition_start[c], mdp.transition_start[c + 1]
+            targets = mdp.transition_target[start:stop].tolist()
+            probabilities = mdp.transition_probability[start:stop].tolist()
+            choices.append((state, "kept", dict(zip(targets, probabilities, strict=True))))
+        if not own:
+            choices.append((state, "stuck", {state: 1.0}))
+    return MDP.from_choices(mdp.n_states, choices, 0)

@@ -14,6 +14,7 @@ from check_models import (
     fig3_sets,
     random_mdp,
     random_sets,
+    restricted,
     storm_mdp,
     storm_prob01,
 )
@@ -112,22 +113,6 @@ def test_layers_in_numpy_and_entry_by_entry_agree_with_storm(
     # one search, the drops propagated to the end of the chain, one search to confirm
     assert stats["prob1e_iterations"] == 2 and stats["prob1e_layers"] == 3000
     np.testing.assert_array_equal(one, storm_prob01(storm_mdp(mdp, phi, psi), phi, psi, True)[1])
-
-
-def restricted(mdp: MDP, allowed: np.ndarray) -> MDP:
-    """``mdp`` with only the ``allowed`` choices; a state left without any gets a self-loop
-    (which, like having no choice, never reaches anything)."""
-    choices = []
-    for state in range(mdp.n_states):
-        own = [c for c in range(mdp.choice_start[state], mdp.choice_start[state + 1]) if allowed[c]]
-        for c in own:
-            start, stop = mdp.transition_start[c], mdp.transition_start[c + 1]
-            targets = mdp.transition_target[start:stop].tolist()
-            probabilities = mdp.transition_probability[start:stop].tolist()
-            choices.append((state, "kept", dict(zip(targets, probabilities, strict=True))))
-        if not own:
-            choices.append((state, "stuck", {state: 1.0}))
-    return MDP.from_choices(mdp.n_states, choices, 0)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from fractions import Fraction as F
 
 import numpy as np
@@ -16,6 +17,7 @@ from check_models import (
     gamblers_ruin,
     random_mdp,
     random_sets,
+    restricted,
     storm_mdp,
     storm_values,
 )
@@ -100,6 +102,35 @@ def test_end_components_against_storm() -> None:
         maybe_part, _ = system_of(mdp, phi, psi, True)
         quotient = collapse_end_components(maybe_part)
         assert not np.any(end_components(quotient.system) >= 0)
+
+
+def test_end_components_of_some_rows_against_storm() -> None:
+    """With only some rows allowed (Rmin's certificate collapses the loops of reward 0), the
+    components are Storm's on the model that has only those rows, less the states left without
+    any (a self-loop there, each its own component for Storm). Chains of states that lose
+    their rows one after the other are dropped frontier by frontier, not by one decomposition
+    each."""
+    rng = np.random.default_rng(12)
+    for case in range(80):
+        n = int(rng.integers(1, 80))
+        if case % 4 == 0:  # a chain whose end has no row: its states lose theirs in turn,
+            # up to one that may wait
+            waits = rng.random(n) < 0.1
+            choices = [(i, "next", {i + 1: 1.0}) for i in range(n)]
+            choices += [(i, "wait", {i: 1.0}) for i in np.flatnonzero(waits).tolist()]
+            choices = [*sorted(choices, key=lambda c: c[0]), (n, "stop", {n: 1.0})]
+            mdp = MDP.from_choices(n + 1, choices, initial_state=0)
+            allowed = mdp.choice_state < n
+        else:
+            mdp = random_mdp(rng, n, max_choices=int(rng.integers(1, 4)))
+            allowed = rng.random(mdp.n_choices) < rng.uniform(0.3, 1.0)
+        everything = np.ones(mdp.n_states, dtype=bool)
+        system = maybe_system(mdp, np.zeros(mdp.n_states, dtype=bool), everything)
+        ours = partition(end_components(replace(system, closed=allowed[system.choices])))
+        model = restricted(mdp, allowed)
+        stuck = ~np.isin(np.arange(mdp.n_states), mdp.choice_state[allowed])
+        theirs = storm_partition(storm_mdp(model, everything, everything))
+        assert ours == {c for c in theirs if not (len(c) == 1 and stuck[next(iter(c))])}
 
 
 def test_upper_bound_sticks_without_collapsing() -> None:

@@ -28,8 +28,8 @@ from scipy.sparse.csgraph import (
     reverse_cuthill_mckee,
 )
 
-from ridegen.arrays import GroupReduction, first_in_groups
-from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
+from ridegen.arrays import GroupReduction, first_in_groups, unique, unique_counts
+from ridegen.check.graph import check_sets, concatenated_ranges, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -780,7 +780,12 @@ def end_components(system: MaybeSystem) -> np.ndarray:
     entry_row = np.repeat(np.arange(system.n_rows), np.diff(matrix.indptr))
     alive = system.closed.copy()
     label = np.full(k, -1, dtype=np.int64)
+    # per state, the rows of the entries that enter it
+    entering_row = entry_row[np.argsort(matrix.indices, kind="stable")]
+    entering_start = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(np.bincount(matrix.indices, minlength=k), out=entering_start[1:])
     while True:
+        alive = _without_dead_ends(system, alive, entering_start, entering_row)
         alive_state = np.bincount(system.row_state[alive], minlength=k) > 0
         entries = alive[entry_row]
         graph = sp.csr_array(
@@ -806,6 +811,29 @@ def end_components(system: MaybeSystem) -> np.ndarray:
     used[label[present]] = True
     label[present] = (np.cumsum(used) - 1)[label[present]]
     return label
+
+
+def _without_dead_ends(
+    system: MaybeSystem, alive: np.ndarray, start: np.ndarray, entering_row: np.ndarray
+) -> np.ndarray:
+    """``alive`` without the rows that enter a state left without alive rows, and so on.
+
+    Such a row cannot be in an end component; dropped frontier by frontier here, a layer
+    costs a few array operations where the refinement would spend a strongly connected
+    decomposition on it: Rmin on a map whose zero-reward rows die one diagonal at a time
+    took 200 decompositions at 40,000 states (1.5 s), quadratic in the map's side.
+    """
+    alive = alive.copy()
+    count = np.bincount(system.row_state[alive], minlength=system.n_states)
+    frontier = np.flatnonzero(count == 0)
+    while len(frontier):
+        rows = entering_row[concatenated_ranges(start[frontier], start[frontier + 1])]
+        rows = unique(rows[alive[rows]])
+        alive[rows] = False
+        states, lost = unique_counts(system.row_state[rows])
+        count[states] -= lost
+        frontier = states[count[states] == 0]
+    return alive
 
 
 @dataclass(frozen=True)
