@@ -28,7 +28,13 @@ on road maps the policy's own steps usually suffice, at the cost of one more sol
 Value iteration bounds the optimum too, from below for minima (from 0) and from above for
 Pmax (from 1, on the quotient), each sweep rounded towards safety: the iterate minus (or
 less) the values bounds the distance. For minima it is tried first, being cheap where ties
-make W expensive (Pmin on road maps); for Pmax it is the fallback where W is not found.
+make W expensive (Pmin on road maps); for Pmax it is the fallback where W is not found. So are
+guesses a little beyond the values (optimistic value iteration, :func:`_guessed_bound`), for
+both: for Pmax before iterating from 1, for minima after W.
+
+The bound v + c W (v - c W for minima) is clipped at 1 (at 0), which no optimum crosses, so W
+need not hold at the states where it would cross: on Rmin through a region whose states are
+worth 1e-30 and less, every choice there is within rounding of the best.
 """
 
 from __future__ import annotations
@@ -195,9 +201,11 @@ def certify_optimality(
         spread = float(np.max(np.abs(v[state_of] - values), initial=0.0))
     c = max(float(np.max(gain + rounding, initial=0.0)), 0.0)
 
-    def iterated() -> Optimality:
+    def iterated(guesses: bool = True) -> Optimality:
         sweeps = SWEEPS_PER_SOLVE * max(max_solves, 1)
-        bound, taken, guess = _iterated_bound(work, state_of, values, maximize, sweeps, rewards)
+        bound, taken, guess = _iterated_bound(
+            work, state_of, values, maximize, sweeps, rewards, guesses
+        )
         return Optimality(bound + final, c, np.inf, improving, "", taken, guess, not maximize)
 
     # how far the optimum can lie beyond a state's value at all: a bound from the steps that
@@ -219,7 +227,7 @@ def certify_optimality(
     # minima: value iteration from 0 first (on road maps a tenth of one solve, and as tight
     # as the values' own error); Rmax: the values as steps first (one product); Pmax: the
     # steps first (usually the policy's own)
-    below = None if maximize else iterated()
+    below = None if maximize else iterated(guesses=False)
     if rewards and maximize:
         found = _steps_of_rewards(work, values)
         below = bounded_by(found) if found is not None else None
@@ -231,6 +239,9 @@ def certify_optimality(
             if below is not None:
                 return replace(below, reason=steps)
             return Optimality(np.inf, c, np.inf, improving, steps)
+        if below is not None:  # minima: the guesses, dearer than the steps, come last
+            guessed = iterated()
+            below = guessed if guessed.bound < below.bound else below
         return replace(below if below is not None else iterated(), reason=steps)
     certificate = bounded_by(steps)
     if below is not None and below.bound < certificate.bound:
@@ -257,6 +268,7 @@ def _iterated_bound(
     maximize: bool,
     max_sweeps: int,
     rewards: bool = False,
+    guesses: bool = True,
 ) -> tuple[float, int, float | None]:
     """How far the optimum may lie beyond ``values`` by value iteration, the sweeps taken, and
     for Pmax the guess it started from (None: from 1; see :func:`_guessed_bound`).
@@ -268,7 +280,8 @@ def _iterated_bound(
     model's exact numbers. Where the expected steps cannot be had (ties everywhere: Pmin on
     the road maps, whose values span 10^-89 to 1), a hundred sweeps bring it to 1e-16, since
     values far from the target are tiny and those near it converge quickly. The sweeps stop
-    when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them.
+    when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them; for minima, with
+    ``guesses``, :func:`_guessed_bound` then takes the sweeps left.
     """
     slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
     factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
@@ -295,7 +308,7 @@ def _iterated_bound(
             break
         bound = gap
     scale = max(float(np.max(np.abs(v), initial=0.0)), 1.0)
-    if not maximize and bound > GUESSES[0] * scale:
+    if guesses and not maximize and bound > GUESSES[0] * scale:
         guessed, guess, more = _guessed_bound(
             system, state_of, v, factor, max_sweeps - sweeps, False, ceiling
         )
