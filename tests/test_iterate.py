@@ -23,6 +23,7 @@ from check_models import (
 )
 from check_models import to_fraction as fraction
 
+from ridegen.check import iterate
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
 from ridegen.check.iterate import (
     CycleGuard,
@@ -34,6 +35,7 @@ from ridegen.check.policy import (
     collapse_end_components,
     end_components,
     maybe_system,
+    reaching_yes,
     verify_policy,
 )
 from ridegen.mdp import MDP
@@ -422,3 +424,53 @@ def test_a_policy_met_again_leaves_only_sure_gains() -> None:
     assert not cycles.visit(first) and not cycles.visit(second)
     assert cycles.visit(first.copy())
     assert cycles.visit(np.array([1, 3, 5]))  # new, but the iteration has already cycled
+
+
+OBSTACLES = """mdp
+const int N = 40;
+module robot
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  [east]  x<N -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,N)) + 0.1:true;
+  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
+  [north] y<N -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,N)) + 0.1:true;
+  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
+endmodule
+label "goal" = x=N & y=N;
+label "bad" = mod(x*7+y*3, 11)=0 & x>0;
+"""
+
+
+def test_a_look_ahead_that_loses_value_hands_one_round_to_the_classic_switch(
+    monkeypatch,
+) -> None:
+    """A look-ahead policy that loses value somewhere (here made to, by one state taking its
+    starting row back) is followed by one classic round, then the look-ahead again: given up
+    for good, a grid with obstacles at 490,000 states took 92 rounds instead of 43, the
+    classic switch carrying the gains one state further a round. The result is the same."""
+    from ridegen.errors import SourceText
+    from ridegen.prism import load_model
+
+    mdp = load_model(SourceText(OBSTACLES, "obstacles.nm")).mdp
+    phi, psi = ~mdp.labels["bad"], mdp.labels["goal"]
+    system, _ = system_of(mdp, phi, psi, True)
+    start = iterate.initial_policy(system, True)
+    expected = policy_iteration(system, True, start)
+    flags: list[bool] = []
+    real = iterate._improved
+
+    def improved(*args, **kwargs):
+        flags.append(args[7])
+        rows = real(*args, **kwargs)
+        if len(flags) == 2:  # the second look-ahead: all but one state go back to the start
+            for state in np.flatnonzero(rows != start):
+                worse = start.copy()
+                worse[state] = rows[state]
+                if reaching_yes(system, worse).all():
+                    return worse
+        return rows
+
+    monkeypatch.setattr(iterate, "_improved", improved)
+    solution = policy_iteration(system, True, start)
+    assert flags[:4] == [True, True, False, True], flags
+    np.testing.assert_allclose(solution.values, expected.values, atol=1e-12)

@@ -63,7 +63,8 @@ TIE_TOLERANCE = 1e-13
 """Look-ahead values of a state's rows this close to its best count as ties (solve rounding)."""
 
 DECREASE_SLACK = 1e-9
-"""A look-ahead round whose policy loses more than this anywhere ends the look-ahead."""
+"""A look-ahead round whose policy loses more than this anywhere hands the next round to the
+classic switch."""
 
 MONOTONE_SLACK = 1e-13
 """Rounding slack when checking that a choice does not decrease a bound."""
@@ -425,7 +426,10 @@ def policy_iteration(
     Qyes (a bottom component of the new chain would consist of unchanged states, hence be one
     of the old proper chain). Should a look-ahead policy lose value anywhere (by more than
     :data:`DECREASE_SLACK`: ties within a badly conditioned chain), the classic switch, which
-    never loses, takes every later round, so the rounds cannot cycle.
+    never loses, takes the next round, and the look-ahead the one after (given up for good, a
+    grid with obstacles took 92 rounds instead of 43, the classic switch carrying its gains
+    one state further a round); a policy met again leaves only sure gains, so the rounds
+    cannot cycle.
 
     A proper policy whose values satisfy the Bellman equation is optimal.
     """
@@ -477,6 +481,7 @@ def policy_iteration(
                     break
                 rows, previous = switched, None
                 continue
+        look_ahead = True
         if previous is not None:
             slack = DECREASE_SLACK * np.maximum(np.abs(previous), 1.0)
             if np.any(sign * (x - previous) < -slack):
