@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from generators import slip_grid
 
 from ridegen.cli import cli
 
@@ -37,18 +38,7 @@ label "done" = x=3;
 # Expected costs through a free region: reward 1 only where x > y. States far above the diagonal
 # are worth 1e-30 and less (the chance of ever slipping across it); the top row, free and
 # leading to the goal, is worth exactly 0.
-FREE_REGION = """mdp
-module robot
-  x : [0..100] init 0;
-  y : [0..100] init 0;
-  [east]  x<100 -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,100)) + 0.1:true;
-  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
-  [north] y<100 -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,100)) + 0.1:true;
-  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
-endmodule
-label "goal" = x=100 & y=100;
-rewards "r2" x>y : 1; endrewards
-"""
+FREE_REGION = slip_grid(100, 'label "goal" = x=N & y=N;\nrewards "r2" x>y : 1; endrewards\n')
 
 
 @pytest.fixture(scope="session")

@@ -81,3 +81,19 @@ def stiffen(text: str) -> str:
     with it) and branches of 1e-7: gains far below a solver's tolerance that add up."""
     text = text.replace("0.25:", "0.999999:").replace("0.75:", "0.000001:")
     return text.replace("0.2:", "0.0000001:").replace("0.3:", "0.4999999:")
+
+
+def slip_grid(n: int, extra: str = "") -> str:
+    """A robot on an (n+1) x (n+1) grid: each move succeeds with 0.8, slips sideways with 0.1
+    and stays put with 0.1; ``extra`` (labels, rewards) follows the module."""
+    return f"""mdp
+const int N = {n};
+module robot
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  [east]  x<N -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,N)) + 0.1:true;
+  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
+  [north] y<N -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,N)) + 0.1:true;
+  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
+endmodule
+{extra}"""

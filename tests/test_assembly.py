@@ -11,7 +11,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from generators import random_prism_model
+from generators import random_prism_model, slip_grid
 from test_prism_builder import assert_same_model
 
 from ridegen.errors import SourceText
@@ -280,17 +280,7 @@ def test_state_index_finds_keys_as_searching_does(keys: np.ndarray) -> None:
     assert np.array_equal(index.of(found), np.searchsorted(keys, found))
 
 
-GRID = """mdp
-const int N = 24;
-module robot
-  x : [0..N] init 0;
-  y : [0..N] init 0;
-  [east]  x<N -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,N)) + 0.1:true;
-  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
-  [north] y<N -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,N)) + 0.1:true;
-  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
-endmodule
-"""
+GRID = slip_grid(24)
 
 
 def test_a_grid_is_assembled_alike_expanded_whole_or_by_layers(

@@ -22,6 +22,7 @@ from check_models import (
     storm_values,
 )
 from check_models import to_fraction as fraction
+from generators import slip_grid
 
 from ridegen.check import iterate
 from ridegen.check.graph import prob0a, prob0e, prob1a, prob1e
@@ -426,19 +427,7 @@ def test_a_policy_met_again_leaves_only_sure_gains() -> None:
     assert cycles.visit(np.array([1, 3, 5]))  # new, but the iteration has already cycled
 
 
-OBSTACLES = """mdp
-const int N = 40;
-module robot
-  x : [0..N] init 0;
-  y : [0..N] init 0;
-  [east]  x<N -> 0.8:(x'=x+1) + 0.1:(y'=min(y+1,N)) + 0.1:true;
-  [west]  x>0 -> 0.8:(x'=x-1) + 0.1:(y'=max(y-1,0)) + 0.1:true;
-  [north] y<N -> 0.8:(y'=y+1) + 0.1:(x'=min(x+1,N)) + 0.1:true;
-  [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
-endmodule
-label "goal" = x=N & y=N;
-label "bad" = mod(x*7+y*3, 11)=0 & x>0;
-"""
+OBSTACLES = slip_grid(40, 'label "goal" = x=N & y=N;\nlabel "bad" = mod(x*7+y*3, 11)=0 & x>0;\n')
 
 
 def test_a_look_ahead_that_loses_value_hands_one_round_to_the_classic_switch(

@@ -146,7 +146,9 @@ def reachability_reward(
     else:  # every policy misses the target from there: the first choice attains infinity
         policy = np.where(infinite, mdp.choice_start[:-1], -1).astype(np.int64)
     free = zero_reward_states(mdp, rewards, target, maybe, maximize)
-    if not maximize:
+    if maximize:  # every choice gives 0 there
+        policy[free] = mdp.choice_start[:-1][free]
+    else:
         policy[free] = free_policy(mdp, rewards, target, free)[free]
     stats: dict = {
         "target": int(target.sum()),
@@ -157,8 +159,6 @@ def reachability_reward(
     }
     solved = maybe & ~free
     if not solved.any():
-        if maximize:
-            policy[free] = mdp.choice_start[:-1][free]
         precision = Precision("exact", 0.0, "graph analysis alone: no state left to solve")
         exact_values = [float("inf") if v else Fraction(0) for v in infinite.tolist()]
         return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize,
@@ -209,8 +209,6 @@ def reachability_reward(
     elif exact is None and mdp.exact is not None:
         stats["exact_skipped"] = exact_solver.skipped_by_size(system)
     policy[system.states] = system.choices[rows]
-    if maximize:  # every choice gives 0 there
-        policy[free] = mdp.choice_start[:-1][free]
     return RewardResult(values, exact_values, policy, target, infinite, maybe, maximize, "pi",
                         precision, stats, free)  # fmt: skip
 
