@@ -515,7 +515,7 @@ def test_rmax_states_that_cannot_earn_are_decided_by_the_graph() -> None:
     reward = result.reward
     assert reward is not None and reward.zero is not None
     assert np.flatnonzero(reward.zero).tolist() == [2] and result.values[2] == 0.0
-    # x=0: try (1), then x=1 pays 4 (the maximum) or goes back: 1 + (4 + 0) / 2 ... = 3
+    # x=0: try (1), then x=1 pays 4 (going back would be worth 2) or x=2 ends: 1 + (4 + 0) / 2
     assert result.values[0] == pytest.approx(3.0, abs=1e-12)
 
 
@@ -526,8 +526,9 @@ def test_rmin_certificate_clips_its_bound_at_zero(path: str, monkeypatch) -> Non
     of the best there, then need nothing (taking their choices into W made it infinite; a
     guess failed there). Each way alone certifies the free region; the steps without the
     clipping do not."""
-    if path == "steps":  # no value iteration: the steps must do
+    if path == "steps":  # no value iteration, no guesses: the steps must do
         monkeypatch.setattr(optimality, "_iterated_bound", lambda *a, **k: (np.inf, 0, None))
+        monkeypatch.setattr(optimality, "_guessed_bound", lambda *a, **k: (None, 0.0, 0))
     else:  # no steps: the guess must do
         monkeypatch.setattr(optimality, "_most_steps", lambda *a, **k: "not found")
     _, result = free_region_rmin()

@@ -201,11 +201,10 @@ def certify_optimality(
         spread = float(np.max(np.abs(v[state_of] - values), initial=0.0))
     c = max(float(np.max(gain + rounding, initial=0.0)), 0.0)
 
-    def iterated(guesses: bool = True) -> Optimality:
-        sweeps = SWEEPS_PER_SOLVE * max(max_solves, 1)
-        bound, taken, guess = _iterated_bound(
-            work, state_of, values, maximize, sweeps, rewards, guesses
-        )
+    budget = SWEEPS_PER_SOLVE * max(max_solves, 1)
+
+    def iterated() -> Optimality:
+        bound, taken, guess = _iterated_bound(work, state_of, values, maximize, budget)
         return Optimality(bound + final, c, np.inf, improving, "", taken, guess, not maximize)
 
     # how far the optimum can lie beyond a state's value at all: a bound from the steps that
@@ -227,7 +226,7 @@ def certify_optimality(
     # minima: value iteration from 0 first (on road maps a tenth of one solve, and as tight
     # as the values' own error); Rmax: the values as steps first (one product); Pmax: the
     # steps first (usually the policy's own)
-    below = None if maximize else iterated(guesses=False)
+    below = None if maximize else iterated()
     if rewards and maximize:
         found = _steps_of_rewards(work, values)
         below = bounded_by(found) if found is not None else None
@@ -239,9 +238,16 @@ def certify_optimality(
             if below is not None:
                 return replace(below, reason=steps)
             return Optimality(np.inf, c, np.inf, improving, steps)
-        if below is not None:  # minima: the guesses, dearer than the steps, come last
-            guessed = iterated()
-            below = guessed if guessed.bound < below.bound else below
+        v_values = values.astype(np.float64)
+        scale = max(float(np.max(np.abs(v_values), initial=0.0)), 1.0)
+        if below is not None and below.bound - final > GUESSES[0] * scale:
+            # minima: the guesses, dearer than the steps, come last
+            guessed, guess, taken = _guessed_bound(
+                work, state_of, v_values, _safe_factor(work, False), budget - below.sweeps,
+                False, np.inf if rewards else 1.0,
+            )  # fmt: skip
+            if guessed is not None and guessed + final < below.bound:
+                below = Optimality(guessed + final, c, np.inf, improving, "", taken, guess, True)
         return replace(below if below is not None else iterated(), reason=steps)
     certificate = bounded_by(steps)
     if below is not None and below.bound < certificate.bound:
@@ -267,8 +273,6 @@ def _iterated_bound(
     values: np.ndarray,
     maximize: bool,
     max_sweeps: int,
-    rewards: bool = False,
-    guesses: bool = True,
 ) -> tuple[float, int, float | None]:
     """How far the optimum may lie beyond ``values`` by value iteration, the sweeps taken, and
     for Pmax the guess it started from (None: from 1; see :func:`_guessed_bound`).
@@ -280,13 +284,10 @@ def _iterated_bound(
     model's exact numbers. Where the expected steps cannot be had (ties everywhere: Pmin on
     the road maps, whose values span 10^-89 to 1), a hundred sweeps bring it to 1e-16, since
     values far from the target are tiny and those near it converge quickly. The sweeps stop
-    when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them; for minima, with
-    ``guesses``, :func:`_guessed_bound` then takes the sweeps left.
+    when the bound no longer halves in :data:`SWEEPS_PER_CHECK` of them.
     """
-    slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
-    factor = 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
+    factor = _safe_factor(system, maximize)
     v = values.astype(np.float64)
-    ceiling = np.inf if rewards else 1.0
     sweeps = 0
     if maximize:
         guessed, guess, sweeps = _guessed_bound(system, state_of, v, factor, max_sweeps, True)
@@ -304,18 +305,17 @@ def _iterated_bound(
         gap = float(np.max(sign * (x[state_of] - v), initial=0.0))
         gap = gap * (1.0 + 2.0 * ROUNDING) + ROUNDING * float(np.max(np.abs(v), initial=0.0))
         if gap > bound / 2:
-            bound = min(gap, bound)
-            break
+            return min(gap, bound), sweeps, None
         bound = gap
-    scale = max(float(np.max(np.abs(v), initial=0.0)), 1.0)
-    if guesses and not maximize and bound > GUESSES[0] * scale:
-        guessed, guess, more = _guessed_bound(
-            system, state_of, v, factor, max_sweeps - sweeps, False, ceiling
-        )
-        sweeps += more
-        if guessed is not None and guessed < bound:
-            return guessed, sweeps, guess
     return bound, sweeps, None
+
+
+def _safe_factor(system: MaybeSystem, maximize: bool) -> np.ndarray:
+    """Per row, the factor that rounds its Bellman step towards safety (up for Pmax, down for
+    minima): its own rounding and the doubles' distance from the model's numbers, relative to
+    the row's value (values and constants are non-negative)."""
+    slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
+    return 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
 
 
 GUESSES = (1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
@@ -353,7 +353,7 @@ def _guessed_bound(
     start = np.clip(start, 0.0, ceiling)
     scale = max(float(np.max(start, initial=0.0)), 1.0)
     sweeps = 0
-    # minima come here after value iteration from 0 has stalled: the budget left is theirs
+    # minima come here after value iteration from 0 and the steps: the budget left is theirs
     per_guess = GUESS_SWEEPS if maximize else max(GUESS_SWEEPS, budget // len(GUESSES))
     for slack in GUESSES:
         guess = np.clip(start + sign * slack * scale, 0.0, ceiling)
