@@ -14,9 +14,10 @@ Workloads: grid worlds written with arithmetic guards and updates (300^2 and 100
 odds1000 with probabilities that depend on the state, exact ones, oddsxy1000 on both
 coordinates: a million valuations), the QVBS models in
 ../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the others at their
-listed constants), and a deep counter whose product space is too large to expand whole, built
-until the state limit refuses it, alone, beside two wide variables, and after a small variable
-that changes beside it (Storm is not run on those).
+listed constants), counters moving together, at different rates and wrapping (10^5 states on
+a line through a product space of 10^10), and a deep counter whose product space is too large
+to expand whole, built until the state limit refuses it, alone, beside two wide variables, and
+after a small variable that changes beside it (Storm is not run on those).
 """
 
 from __future__ import annotations
@@ -102,6 +103,34 @@ module m
 endmodule
 """
 
+# Counters moving together, at different rates (y every tenth step of x, c modulo 10) and
+# wrapping (c modulo 100): each a line through a product space too large to expand whole.
+TOGETHER = """mdp
+module m
+  x : [0..100000] init 0;
+  y : [0..100000] init 100000;
+  [a] x<100000 -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:true;
+  [b] x<100000 -> (x'=x+1)&(y'=y-1);
+endmodule
+"""
+RATES = """mdp
+module m
+  x : [0..100000] init 0;
+  y : [0..100000] init 0;
+  c : [0..9] init 0;
+  [a] x<100000 -> 0.5:(x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?min(y+1,100000):y) + 0.5:true;
+  [b] x<100000 -> (x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?min(y+1,100000):y);
+endmodule
+"""
+WRAPPING = """mdp
+module m
+  x : [0..100000] init 0;
+  c : [0..99] init 0;
+  [a] x<100000 -> 0.5:(x'=x+1)&(c'=mod(c+1,100)) + 0.5:true;
+  [b] x<100000 -> (x'=x+1)&(c'=mod(c+1,100));
+endmodule
+"""
+
 
 @dataclass
 class Workload:
@@ -126,6 +155,9 @@ def workloads() -> list[Workload]:
         Workload("wlan0", str(QVBS / "wlan/wlan.0.prism"), {"COL": "0"}),
         Workload("firewire36", str(QVBS / "firewire_abst/firewire_abst.prism"), {"delay": "36"}),
         Workload("philosophers3", str(QVBS / "philosophers-mdp/philosophers-mdp.3.prism")),
+        Workload("together1e5", "together.nm", text=TOGETHER),
+        Workload("rates1e5", "rates.nm", text=RATES),
+        Workload("wrapping1e5", "wrapping.nm", text=WRAPPING),
         Workload("deep1e5", "deep.nm", text=DEEP, max_states=100_000, storm=False),
         Workload("deepwide1e5", "deepwide.nm", text=DEEP_WIDE, max_states=100_000, storm=False),
         Workload("deepbeside1e6", "deepbeside.nm", text=DEEP_BESIDE, max_states=10**6, storm=False),

@@ -97,3 +97,39 @@ module robot
   [south] y>0 -> 0.8:(y'=y-1) + 0.1:(x'=max(x-1,0)) + 0.1:true;
 endmodule
 {extra}"""
+
+
+def random_line_model(rng: random.Random) -> str:
+    """A random deep MDP whose states lie on a line through a product space too large to
+    expand whole: x (to 2^40) steps up by 1-3 and y by the same times a rate, with a small
+    counter c beside them, or y counts the wraps of c modulo a few; with an error or a warning
+    on the way or beside it."""
+    wrap = rng.choice([2, 3, 10])
+    end = rng.randint(200, 800)
+    rate = rng.choice([-2, -1, 1, 2])
+    by_wraps = rng.random() < 0.4
+
+    def update() -> str:
+        if by_wraps:
+            return rng.choice([f"(x'=x+1)&(c'=mod(c+1,{wrap}))&(y'=c={wrap - 1}?y+1:y)", "true"])
+        step = rng.randint(1, 3)
+        return f"(x'=x+{step})&(y'=y+{rate * step})&(c'=mod(c+{rng.randint(0, 1)},{wrap}))"
+
+    lines = [
+        "mdp",
+        "module m",
+        "  x : [0..1099511627776] init 0;",
+        "  y : [0..1099511627776] init 1000000;",
+        f"  c : [0..{wrap - 1}] init 0;",
+        f"  [a] x<{end} -> 0.5:{update()} + 0.5:{update()};",
+    ]
+    if rng.random() < 0.7:
+        lines.append(f"  [b] x<{end} & c!={rng.randrange(wrap)} -> {update()};")
+    trouble = rng.choice(["none", "error", "warning"])
+    at = rng.randint(0, end)
+    if trouble == "error":
+        lines.append(f"  [e] x={at} & c={rng.randrange(wrap)} -> (x'=x-1099511627777);")
+    elif trouble == "warning":
+        lines.append(f"  [w] x={at} -> 0.3333334:(x'=x+1) + 0.3333334:(x'=x+2) + 0.3333334:true;")
+    lines.append("endmodule")
+    return "\n".join(lines) + "\n"

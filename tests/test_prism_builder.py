@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import stormpy
-from generators import random_prism_model
+from generators import random_line_model, random_prism_model
 from references import storm_values_by_valuation, valuation_key
 
 from ridegen.check.checker import Options, check_property
@@ -861,6 +861,67 @@ def test_windows_are_boxes_of_values_around_the_frontier(
         assert_same_model(searched, windowed)
     assert max(c or 0 for c in calls) > 1000  # windows did many layers at once
     assert (None in calls) == discarded
+
+
+# Counters that move together or at different rates lie on a line through the product space: a
+# box of values around the frontier holds a few layers of it, a tube along its way holds many.
+TUBES = {  # commands over x, y (both to 2^40) and c (0..9), the state limit, discards
+    "together": ("[a] x<N -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:true;", 10**6, False),
+    "at different rates": (
+        "[a] x<N -> 0.5:(x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?y+1:y) + 0.5:true;\n"
+        "[b] x<N -> (x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?y+1:y);", 10**6, False
+    ),
+    "two ways at once": ("[a] x<N -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:(x'=x+2)&(y'=y-2);",
+                         10**6, False),
+    "past an error beside the way": (  # c toggles 0, 1: windows hold c=2 too
+        "[a] x<N -> 0.5:(x'=x+1)&(y'=y-1)&(c'=mod(c+1,2)) + 0.5:true;\n"
+        "[e] x=3000 & c=2 -> (x'=x-N);",
+        10**6, True
+    ),
+    "a warning on the way": (
+        "[a] x<N & x!=3000 -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:true;\n"
+        "[b] x=3000 -> 0.3333334:(x'=x+1)&(y'=y-1) + 0.3333334:(x'=x+2)&(y'=y-2) "
+        "+ 0.3333334:true;", 10**6, True
+    ),
+}  # fmt: skip
+TUBE_COUNTERS = """mdp
+module m
+  x : [0..1099511627776] init 0;
+  y : [0..1099511627776] init 1000000;
+  c : [0..9] init 0;
+{commands}
+endmodule
+"""
+
+
+@pytest.mark.parametrize("what", sorted(TUBES))
+def test_windows_are_tubes_along_moving_counters(
+    monkeypatch: pytest.MonkeyPatch, what: str
+) -> None:
+    commands, max_states, discarded = TUBES[what]
+    text = TUBE_COUNTERS.format(commands=commands.replace("N", "20000"))
+    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "t.nm"), max_states)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    assert (None in calls) == discarded
+    # windows did many layers at once, after a discard too
+    after = calls[calls.index(None) + 1 :] if discarded else calls
+    assert max(c or 0 for c in after) > 1000
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_windows_on_random_lines(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
+    """Random counters along lines, with errors and warnings on the way or beside it: the
+    windows find what breadth-first search does."""
+    source = SourceText(random_line_model(random.Random(seed)), f"line{seed}.nm")
+    searched, windowed, calls = build_windowed(monkeypatch, source, 10**6)
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    assert calls
 
 
 @pytest.mark.parametrize("seed", range(20))

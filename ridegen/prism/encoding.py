@@ -151,8 +151,10 @@ def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows[order[first]], inverse
 
 
-def _member(run: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    index = np.searchsorted(run, keys)
+def members(run: np.ndarray, keys: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+    """Which keys are in the sorted array ``run`` (``index``: where searchsorted places them)."""
+    if index is None:
+        index = np.searchsorted(run, keys)
     found = np.zeros(len(keys), dtype=bool)
     inside = index < len(run)
     found[inside] = run[index[inside]] == keys[inside]
@@ -171,7 +173,7 @@ class KeySet:
         for run in self.runs:
             if len(keys) == 0:
                 break
-            keys = keys[~_member(run, keys)]
+            keys = keys[~members(run, keys)]
         if len(keys):
             self.runs.append(keys)
             self.count += len(keys)
@@ -183,7 +185,7 @@ class KeySet:
     def contains(self, keys: np.ndarray) -> np.ndarray:
         found = np.zeros(len(keys), dtype=bool)
         for run in self.runs:
-            found |= _member(run, keys)
+            found |= members(run, keys)
         return found
 
     def all(self) -> np.ndarray:

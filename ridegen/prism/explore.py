@@ -9,8 +9,8 @@ match, and commands that are nothing but fixed values and constant updates (the 
 ``ridegen export`` writes) are matched against the frontier in one join. Deep models of small
 product spaces (a counter stepping by one) switch to expanding the whole product space at once
 and keeping what is reachable, which breadth-first search would find the same; deep models of
-larger ones expand a window of keys beside a small frontier and take the search's layers inside
-it at once.
+larger ones expand a window of keys beside a small frontier (a tube along the way its variables
+move) and take the search's layers inside it at once.
 
 Semantics follow PRISM's for MDPs: every enabled unlabelled command is a choice of its own; for
 each action, every combination of one enabled command from each module that has the action in
@@ -46,6 +46,7 @@ from ridegen.prism.encoding import (
     Layout,
     StateVariable,
     fraction_arrays,
+    members,
     merge_exact,
     multiply_exact,
     rational_arrays,
@@ -60,6 +61,14 @@ LAYER_STATES = 2048
 
 WINDOW_MIN, WINDOW_MAX = 256, 1 << 16
 """The sizes in states of the windows expanded around small frontiers (``_expand_window``)."""
+
+SMALL_RANGE = 16
+"""A moving variable of at most this many values is not shifted in a window (``_Window``):
+its velocity says little (a counter modulo 10 wraps, a flag toggles)."""
+
+TUBE_WORK = 4
+"""The points a tube (``_Window._tube``) may generate, in windows' sizes: consecutive layers'
+boxes overlap."""
 
 SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not sum to one
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
@@ -132,13 +141,16 @@ class _ChoiceSet:
 
 
 class _Window:
-    """Where, when and how wide :meth:`_Explorer._expand_window` expands: a box of variable
-    values around a small frontier -- every variable over the frontier's values, and those
-    that moved since the previous frontier (a counter) further the way they moved (all of
-    them both ways when none moved or there is no previous frontier); from 2048
-    states, doubled while the layers it does pay for it, halved when they do not, none while
-    the frontier meets a discarded box. The box's places follow the keys' order (first
-    variable most significant), so its keys come out sorted."""
+    """Which states :meth:`_Explorer._expand_window` expands beside a small frontier, as a
+    sorted array of keys, and when. Where variables moved since the previous frontier, a tube
+    along their way: the box of the frontier's values (one more on each side of the moving
+    ones; a moving variable of at most :data:`SMALL_RANGE` values over the values frontiers
+    took, one more each side) shifted by the frontier's velocity once per layer ahead, as
+    many layers as fit. Counters
+    moving together, or at different rates, lie on a line that a box of values holds only with
+    the square of its length. Where nothing moved or there is no previous frontier, a box of
+    the frontier's values widened both ways. From 2048 states, doubled while the layers it
+    does pay for it, halved when they do not, none while the frontier meets a discarded one."""
 
     def __init__(self, layout: Layout) -> None:
         self.layout = layout
@@ -146,35 +158,43 @@ class _Window:
         self.end = layout.low + layout.radix  # one past each variable's highest value
         self.size = min(2048, WINDOW_MAX)
         self.seen: tuple[np.ndarray, np.ndarray] | None = None  # the last frontier's spans
-        self.avoid: tuple[np.ndarray, np.ndarray] | None = None  # the last discarded box
-        self.lo = self.hi = self.stride = np.zeros(0, dtype=np.int64)  # the box: lo <= v < hi
+        self.avoid: np.ndarray | None = None  # the keys of the last discarded window
+        self.restore = self.size  # the size once the frontier has left avoid
+        self.candidates = np.zeros(0, dtype=np.int64)  # the window's keys, sorted
+        # the variables seen moving: one toggling may look still after an even number of layers
+        self.moved = np.zeros(len(layout.radix), dtype=bool)
+        self.taken = (self.end - 1, self.first)  # the lowest and highest values frontiers had
 
-    def fits(self, frontier: np.ndarray) -> bool:
-        """Whether a box fits around ``frontier`` (set it if so); notes the frontier's spans."""
+    def fits(self, frontier: np.ndarray, layers: int) -> bool:
+        """Whether a window fits beside ``frontier``, ``layers`` layers after the frontier of
+        the previous call (set it if so); notes the frontier's spans."""
+        if self.avoid is not None and not members(self.avoid, frontier).any():
+            self.avoid, self.size = None, max(self.size, self.restore)
         if self.size < WINDOW_MIN or len(frontier) * 16 > self.size:
             self.seen = None
             return False
         values = self.layout.decode(self.layout.words(frontier))
         low, high = values.min(axis=0), values.max(axis=0)
         seen, self.seen = self.seen, (low, high)
-        if self.avoid is not None:
-            inside = np.all((values >= self.avoid[0]) & (values < self.avoid[1]), axis=1)
-            if inside.any():
-                return False
-            self.avoid = None
-        up = down = np.zeros(len(low), dtype=bool)
-        if seen is not None:
-            up = (low > seen[0]) | (high > seen[1])
-            down = (low < seen[0]) | (high < seen[1])
-        if not np.any(up | down):  # no way known: every way
-            up = down = (low > self.first) | (high + 1 < self.end)
         if 2 * math.prod((high - low + 1).tolist()) > self.size:
             return False
+        if seen is not None:
+            self.moved |= (low != seen[0]) | (high != seen[1])
+        self.taken = (np.minimum(self.taken[0], low), np.maximum(self.taken[1], high))
+        if seen is None or not self.moved.any():
+            return self._box(low, high)
+        v_low, v_high = (low - seen[0]) / layers, (high - seen[1]) / layers
+        return self._tube(low, high, v_low, v_high, 1.0 / layers)
+
+    def _box(self, low: np.ndarray, high: np.ndarray) -> bool:
+        """The frontier's box, the variables not at their ends widened both ways, the reach
+        doubled while it fits."""
+        ways = (low > self.first) | (high + 1 < self.end)
         lo, hi = low, high + 1
         reach = 1
         while True:
-            wider_lo = np.where(down, np.maximum(low - reach, self.first), low)
-            wider_hi = np.where(up, np.minimum(high + 1 + reach, self.end), high + 1)
+            wider_lo = np.where(ways, np.maximum(low - reach, self.first), low)
+            wider_hi = np.where(ways, np.minimum(high + 1 + reach, self.end), high + 1)
             if math.prod((wider_hi - wider_lo).tolist()) > self.size:
                 break
             grew = not (np.array_equal(wider_lo, lo) and np.array_equal(wider_hi, hi))
@@ -183,44 +203,127 @@ class _Window:
                 break
             reach *= 2
         if np.array_equal(lo, low) and np.array_equal(hi, high + 1):
-            return False  # the moving variables are at their ends
-        self.lo, self.hi = lo, hi
-        widths = (hi - lo).tolist()
-        stride = [1] * len(widths)
-        for v in range(len(widths) - 2, -1, -1):
-            stride[v] = stride[v + 1] * widths[v + 1]
-        self.stride = np.array(stride, dtype=np.int64)
+            return False  # every variable is at its ends
+        values = lo + _box_offsets(hi - lo)
+        self.candidates = self.layout.keys(self.layout.encode(values))  # sorted: lo first
+        return True
+
+    def _tube(
+        self,
+        low: np.ndarray,
+        high: np.ndarray,
+        v_low: np.ndarray,
+        v_high: np.ndarray,
+        spread: float,
+    ) -> bool:
+        """The frontier's box shifted by its velocity once per layer ahead: the keys of the
+        first layers whose boxes together hold at most the window's size. A velocity measured
+        over n layers is known to 1/n a layer (the spans are integers): the boxes widen by
+        ``spread`` on each side every layer, from one value."""
+        moving = self.moved
+        speed = np.maximum(np.abs(v_low), np.abs(v_high))
+        radix = self.end - self.first
+        small = moving & (radix <= SMALL_RANGE)  # over the values taken, one more each side
+        small_lo = np.maximum(self.taken[0] - 1, self.first)
+        small_hi = np.minimum(self.taken[1] + 2, self.end)
+        full = np.zeros(len(low), dtype=bool)
+        while True:
+            shifted = np.flatnonzero(moving & ~small & ~full)
+            if len(shifted) == 0:
+                return self._box(low, high)
+            # the variables that do not shift, over the values they take in every layer
+            fixed_lo = np.where(full, self.first, np.where(small, small_lo, low))
+            fixed_hi = np.where(full, self.end, np.where(small, small_hi, high + 1))
+            fixed_lo[shifted], fixed_hi[shifted] = 0, 1
+            fixed = math.prod((fixed_hi - fixed_lo).tolist())
+            first = math.prod((high[shifted] - low[shifted] + 3).tolist())  # shifted, at first
+            if first * fixed > self.size:
+                return False
+            # about how many points each step adds to the shifted variables' boxes
+            share = np.minimum(speed[shifted] / (high[shifted] - low[shifted] + 3), 1.0)
+            added = max(1.0, first * (1.0 - float(np.prod(1.0 - share))))
+            # each layer the window does holds a new state: no more layers than its size
+            ahead = max(1, int(min(1.25 * self.size / fixed / added, self.size)))
+            # a variable that would cross its whole range (or wrap) within the layers ahead
+            # ends the tube there: taken over its whole range where that fits
+            crossing = moving & ~small & ~full & (speed * ahead > radix)
+            if not crossing.any() or fixed * math.prod(radix[crossing].tolist()) > self.size:
+                break
+            full |= crossing
+        fixed = _box_offsets(fixed_hi - fixed_lo) + fixed_lo
+        steps = np.arange(ahead + 1, dtype=np.float64)[:, None]
+        slack = 1 + np.floor(steps * spread)
+        box_lo = np.floor(low[shifted] + steps * v_low[shifted] - slack).astype(np.int64)
+        box_hi = np.ceil(high[shifted] + steps * v_high[shifted] + slack).astype(np.int64) + 1
+        box_lo = np.maximum(box_lo, self.first[shifted])
+        box_hi = np.minimum(box_hi, self.end[shifted])
+        widths = np.maximum(box_hi - box_lo, 0)
+        # the boxes' points, first in doubles (a wide box's product may pass int64)
+        total = np.cumsum(np.prod(widths.astype(np.float64), axis=1))
+        ahead = int(np.searchsorted(total, TUBE_WORK * self.size, side="right")) - 1
+        if ahead < 1:
+            return False
+        widths = widths[: ahead + 1]
+        points = np.prod(widths, axis=1)
+        total = np.cumsum(points)
+        step = np.repeat(np.arange(ahead + 1, dtype=np.int64), points)
+        rest = np.arange(int(total[-1]), dtype=np.int64) - (total - points)[step]
+        values = np.empty((len(rest), len(shifted)), dtype=np.int64)
+        for v in range(len(shifted) - 1, -1, -1):
+            width = widths[step, v]
+            values[:, v] = box_lo[step, v] + rest % width
+            rest //= width
+        distinct, where = unique_rows(values)
+        met = np.full(len(distinct), ahead + 1, dtype=np.int64)  # the first step holding each
+        np.minimum.at(met, where, step)
+        counts = np.cumsum(np.bincount(met, minlength=ahead + 1)) * len(fixed)
+        taken = int(np.searchsorted(counts, self.size, side="right")) - 1
+        if taken < 1 or counts[taken] == counts[0]:
+            return False  # no room past the frontier's box, or nothing in range there
+        distinct = distinct[met <= taken]
+        tube = np.repeat(fixed, len(distinct), axis=0)
+        tube[:, shifted] = np.tile(distinct, (len(fixed), 1))
+        self.candidates = np.sort(self.layout.keys(self.layout.encode(tube)))
         return True
 
     def place(self) -> int:
-        """The number of states in the box :meth:`fits` set."""
-        return math.prod((self.hi - self.lo).tolist())
+        """The number of states in the window :meth:`fits` set."""
+        return len(self.candidates)
 
     def keys(self, offsets: np.ndarray) -> np.ndarray:
-        """The keys at these places in the box."""
-        values = np.empty((len(offsets), len(self.lo)), dtype=np.int64)
-        rest = np.asarray(offsets, dtype=np.int64)
-        for v in range(len(self.lo) - 1, -1, -1):
-            width = int(self.hi[v] - self.lo[v])
-            values[:, v] = self.lo[v] + rest % width
-            rest = rest // width
-        return self.layout.keys(self.layout.encode(values))
+        """The keys at these places in the window."""
+        return self.candidates[offsets]
 
     def offsets(self, keys: np.ndarray) -> np.ndarray:
-        """The keys' places in the box, -1 for those outside it."""
-        values = self.layout.decode(self.layout.words(keys))
-        inside = np.all((values >= self.lo) & (values < self.hi), axis=1)
-        return np.where(inside, (values - self.lo) @ self.stride, -1)
+        """The keys' places in the window, -1 for those outside it."""
+        at = np.searchsorted(self.candidates, keys)
+        return np.where(members(self.candidates, keys, at), at, -1)
 
     def used(self, layers: int) -> None:
-        if layers * LAYER_STATES >= 4 * self.size:
+        if layers * LAYER_STATES >= 4 * self.size and self.avoid is None:
             self.size = min(2 * self.size, WINDOW_MAX)
         elif layers * LAYER_STATES < self.size:
             self.size //= 2
 
     def discarded(self) -> None:
-        self.avoid = (self.lo, self.hi)
+        """Smaller windows, never larger, while the frontier meets the first of the discarded
+        windows in a row (they may stop short of what discarded it); half its size once the
+        frontier has left it (windows that keep failing fade out)."""
+        if self.avoid is None:
+            self.restore, self.avoid = self.size // 2, self.candidates
         self.size //= 2
+
+
+def _box_offsets(widths: np.ndarray) -> np.ndarray:
+    """Every point of a box of these widths from 0, in mixed-radix order (first most
+    significant)."""
+    sizes = widths.tolist()
+    points = np.empty((math.prod(sizes), len(sizes)), dtype=np.int64)
+    rest = np.arange(len(points), dtype=np.int64)
+    for v in range(len(sizes) - 1, -1, -1):
+        points[:, v] = rest % sizes[v]
+        rest //= sizes[v]
+    return points
 
 
 class _Rows:
@@ -630,6 +733,7 @@ class _Explorer:
         steps, enumerate_tried = 0, False
         product = math.prod(int(r) for r in layout.radix) if layout.k == 1 else None
         window = _Window(layout)
+        layers = 1  # since the previous frontier
         while len(frontier):
             steps += 1  # a layer or a window: each costs numpy's fixed overhead once
             if (
@@ -644,11 +748,12 @@ class _Explorer:
                     chunks.extend(rest)
                     del rest  # chunks holds them alone: _assemble frees them as it goes
                     break
-            if window.fits(frontier):
+            if window.fits(frontier, layers):
                 advanced = self._expand_window(window, keyset, frontier, chunks)
                 if advanced is not None:
-                    frontier, _ = advanced
+                    frontier, layers = advanced
                     continue
+            layers = 1
             discovered: list[np.ndarray] = []
             for start in range(0, len(frontier), _BATCH):
                 keys = frontier[start : start + _BATCH]
@@ -735,13 +840,13 @@ class _Explorer:
 
         A deep model whose product space is too large to expand whole (a counter to 10^12)
         has one small layer after another, each costing numpy's fixed overhead. Every state
-        of the window (a box of values around the frontier, see :class:`_Window`) is expanded;
-        as long as the layers stay inside the window, they are what breadth-first search would
-        find, layer by layer: its distances in the window's graph. The layers are taken up to
-        the first that reaches a state outside the window, with the state limit checked after
-        each as the search does. As in :meth:`_enumerate_rest`, an error, a warning or exact
-        arithmetic given up anywhere in the window discards it (None), and the search expands
-        the layer.
+        of the window (a tube or a box of values beside the frontier, see :class:`_Window`) is
+        expanded; as long as the layers stay inside the window, they are what breadth-first
+        search would find, layer by layer: its distances in the window's graph. The layers
+        are taken up to the first that reaches a state outside the window, with the state
+        limit checked after each as the search does. As in :meth:`_enumerate_rest`, an error,
+        a warning or exact arithmetic given up anywhere in the window discards it (None), and
+        the search expands the layer.
         Returns the next frontier and the number of layers done.
         """
         layout = self.layout
