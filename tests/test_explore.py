@@ -22,7 +22,7 @@ from test_prism_builder import (
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.prism import Model, explore, load_model
-from ridegen.prism.encoding import unique_rows
+from ridegen.prism.encoding import Layout, StateVariable, unique_rows
 
 
 def unindexed(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -361,3 +361,22 @@ def test_windows_of_keys_of_several_words_are_breadth_first_search(
     assert set(words) == {3}
     assert any(c is not None and c > 1 for c in calls)  # windows did layers at once
     assert (None in calls) == discarded
+
+
+@pytest.mark.parametrize("span", [1000, 2**40], ids=["one word over the bounds", "records"])
+def test_window_places_of_keys_of_several_words(span: int) -> None:
+    """A window's keys and places agree, whether searched through one word over the window's
+    bounds or as records (bounds too wide for a word); keys outside it have no place."""
+    layout = Layout(
+        [StateVariable(f"v{i}", 0, 2**40, False, 0, 0, None) for i in range(3)]  # type: ignore[arg-type]
+    )
+    assert layout.k == 3
+    rng = np.random.default_rng(span)
+    values = unique_rows(rng.integers(0, span, size=(3000, 3)))[0]
+    window = explore._Window(layout)
+    window._hold(values[::2])
+    assert (window.local is None) == (span > 10**6)
+    keys = layout.keys(layout.encode(values))
+    expected = np.where(np.arange(len(values)) % 2 == 0, np.arange(len(values)) // 2, -1)
+    assert np.array_equal(window.offsets(keys), expected)
+    assert np.array_equal(window.keys(np.arange(window.place())), keys[::2])

@@ -161,6 +161,8 @@ class _Window:
         self.avoid: np.ndarray | None = None  # the keys of the last discarded window
         self.restore = self.size  # the size once the frontier has left avoid
         self.candidates = np.zeros(0, dtype=np.int64)  # the window's keys, sorted
+        self.local: np.ndarray | None = None  # for keys of several words: see _hold
+        self.bounds = (self.first, self.end, np.zeros(0, dtype=np.int64))
         # the variables seen moving: one toggling may look still after an even number of layers
         self.moved = np.zeros(len(layout.radix), dtype=bool)
         self.taken = (self.end - 1, self.first)  # the lowest and highest values frontiers had
@@ -205,7 +207,7 @@ class _Window:
         if np.array_equal(lo, low) and np.array_equal(hi, high + 1):
             return False  # every variable is at its ends
         values = lo + _box_offsets(hi - lo)
-        self.candidates = self.layout.keys(self.layout.encode(values))  # sorted: lo first
+        self._hold(values)
         return True
 
     def _tube(
@@ -283,8 +285,23 @@ class _Window:
         distinct = distinct[met <= taken]
         tube = np.repeat(fixed, len(distinct), axis=0)
         tube[:, shifted] = np.tile(distinct, (len(fixed), 1))
-        self.candidates = np.sort(self.layout.keys(self.layout.encode(tube)))
+        self._hold(tube)
         return True
+
+    def _hold(self, values: np.ndarray) -> None:
+        """Make these distinct states the window. Keys of several words are searched through
+        one word over the window's bounds where that fits (numpy compares records slowly)."""
+        self.local = None
+        if self.layout.k > 1:
+            lo, spans = values.min(axis=0), values.max(axis=0) - values.min(axis=0) + 1
+            if math.prod(spans.tolist()) < WORD_LIMIT:
+                stride = np.append(np.cumprod(spans[:0:-1])[::-1], 1).astype(np.int64)
+                local = (values - lo) @ stride
+                order = np.argsort(local)
+                self.local, self.bounds = local[order], (lo, lo + spans, stride)
+                self.candidates = self.layout.keys(self.layout.encode(values[order]))
+                return
+        self.candidates = np.sort(self.layout.keys(self.layout.encode(values)))
 
     def place(self) -> int:
         """The number of states in the window :meth:`fits` set."""
@@ -296,8 +313,15 @@ class _Window:
 
     def offsets(self, keys: np.ndarray) -> np.ndarray:
         """The keys' places in the window, -1 for those outside it."""
-        at = np.searchsorted(self.candidates, keys)
-        return np.where(members(self.candidates, keys, at), at, -1)
+        if self.local is None:
+            at = np.searchsorted(self.candidates, keys)
+            return np.where(members(self.candidates, keys, at), at, -1)
+        lo, hi, stride = self.bounds
+        values = self.layout.decode(self.layout.words(keys))
+        inside = np.all((values >= lo) & (values < hi), axis=1)
+        local = np.where(inside, (values - lo) @ stride, -1)
+        at = np.searchsorted(self.local, local)
+        return np.where(inside & members(self.local, local, at), at, -1)
 
     def used(self, layers: int) -> None:
         if layers * LAYER_STATES >= 4 * self.size and self.avoid is None:
