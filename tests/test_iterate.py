@@ -463,3 +463,32 @@ def test_a_look_ahead_that_loses_value_hands_one_round_to_the_classic_switch(
     solution = policy_iteration(system, True, start)
     assert flags[:4] == [True, True, False, True], flags
     np.testing.assert_allclose(solution.values, expected.values, atol=1e-12)
+
+
+def test_pmax_through_end_components_is_solved_on_their_quotient(tmp_path) -> None:
+    """Pmax where the robot may wander among obstacles (end components: every state of one
+    reaches every other surely, so they share the value of the best way out) is solved on the
+    quotient, and the lifted policy needs one round on the model itself; policy iteration on
+    the model alone carried the way out a look-ahead's reach a round (5 rounds here, 20 at
+    90,601 states). The values are Storm's exact ones; the policy attains them."""
+    from references import storm_values_by_valuation, valuation_key
+
+    from ridegen.check.reach import until
+    from ridegen.errors import SourceText
+    from ridegen.prism import load_model
+
+    mdp = load_model(SourceText(OBSTACLES, "obstacles.nm")).mdp
+    phi, psi = ~mdp.labels["bad"], mdp.labels["goal"]
+    result = until(mdp, phi, psi, True, method="pi", exact=False)
+    assert result.stats["end_components"] > 0
+    assert result.stats["quotient_states"] < result.maybe.sum() / 2
+    assert result.stats["iterations"] == 1
+    path = tmp_path / "obstacles.nm"
+    path.write_text(OBSTACLES)
+    theirs = storm_values_by_valuation(path, 'Pmax=? [ !"bad" U "goal" ]', exact=True)
+    like = next(iter(theirs))
+    names = [v.name for v in mdp.variables]
+    storm = [float(theirs[valuation_key(names, row, like)]) for row in mdp.state_values.tolist()]
+    np.testing.assert_allclose(result.values, storm, rtol=0, atol=1e-12)
+    assert result.precision.bound <= 1e-10
+    assert verify_policy(mdp, phi, psi, result.policy, result.values) <= result.precision.bound

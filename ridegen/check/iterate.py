@@ -403,6 +403,7 @@ def policy_iteration(
     tolerance: float = BELLMAN_TOLERANCE,
     max_iterations: int = 10_000,
     rewards: bool = False,
+    look_ahead: bool = True,
 ) -> Solution:
     """Policy iteration from ``rows`` (a proper policy; by default :func:`initial_policy`).
 
@@ -431,13 +432,14 @@ def policy_iteration(
     one state further a round); a policy met again leaves only sure gains, so the rounds
     cannot cycle.
 
-    A proper policy whose values satisfy the Bellman equation is optimal.
+    A proper policy whose values satisfy the Bellman equation is optimal. Without
+    ``look_ahead`` every round is the classic switch (from a policy already near the optimum).
     """
     rows = initial_policy(system, maximize) if rows is None else rows.copy()
     sign = 1.0 if maximize else -1.0
     iterations = 0
     factoring: Factoring | None = None
-    look_ahead = True
+    looks_ahead = look_ahead
     previous: np.ndarray | None = None
     solved_rows: np.ndarray | None = None
     optimality: Optimality | None = None
@@ -481,13 +483,13 @@ def policy_iteration(
                     break
                 rows, previous = switched, None
                 continue
-        look_ahead = True
+        looks_ahead = look_ahead
         if previous is not None:
             slack = DECREASE_SLACK * np.maximum(np.abs(previous), 1.0)
             if np.any(sign * (x - previous) < -slack):
-                look_ahead = False
+                looks_ahead = False
         previous = x
-        rows = _improved(system, rows, x, q, best, improve, maximize, look_ahead, rewards)
+        rows = _improved(system, rows, x, q, best, improve, maximize, looks_ahead, rewards)
     residual = float(np.maximum(sign * (best - x), 0.0).max(initial=0.0))
     converged = not improve.any()
     statement = policy_iteration_statement(
@@ -509,6 +511,41 @@ def policy_iteration(
             optimality_sweeps=optimality.sweeps,
         )
     return Solution(x, rows, "pi", converged, precision, stats)
+
+
+def quotient_policy_iteration(system: MaybeSystem) -> Solution:
+    """Pmax by policy iteration on the quotient by end components, then on the system itself.
+
+    Every state of an end component reaches every other surely, so they share one value: the
+    best way out of the component. Policy iteration on the system itself finds that way for
+    each state a look-ahead's reach at a time (a grid with obstacles, where the robot may
+    wander anywhere between them: 20 rounds at 90,601 states, 43 at 491,401). On the quotient,
+    each component is one state whose rows are its ways out. Its values, lifted, give a proper
+    policy that attains them (as :func:`monotone_policy`: rows at least as good as the
+    values, the most probable way towards Qyes), from which policy iteration on the system
+    solves, verifies and certifies as always, usually in one round. Where no such policy is
+    found (rounding), policy iteration on the system alone.
+    """
+    quotient = collapse_end_components(system)
+    if quotient.n_components == 0:
+        return policy_iteration(system, True)
+    inner = policy_iteration(quotient.system, True)
+    x = inner.values[quotient.state_of]
+    # the most probable way out among the rows that keep the values: the breadth-first
+    # attractor may take a row that makes progress only by a slip of probability 0.1, at each
+    # of a component's states in a row (a chain that takes 10^k steps, badly conditioned)
+    rows = most_probable_policy(system, system.q(x) >= x[system.row_state] - MONOTONE_SLACK)
+    if np.any(rows < 0):
+        return policy_iteration(system, True)
+    # Only strictly better choices from here: a look-ahead would take any of the rows tied
+    # within a component, and may leave it only by events of probability 1e-14.
+    solution = policy_iteration(system, True, rows=rows, look_ahead=False)
+    solution.stats.update(
+        end_components=quotient.n_components,
+        quotient_states=quotient.system.n_states,
+        quotient_iterations=inner.stats["iterations"],
+    )
+    return solution
 
 
 def _improvement(

@@ -36,6 +36,7 @@ from ridegen.check.iterate import (
     initial_policy,
     interval_iteration,
     policy_iteration,
+    quotient_policy_iteration,
     value_iteration,
 )
 from ridegen.check.lp import linear_program
@@ -241,7 +242,7 @@ def _solve(method: str, system: MaybeSystem, maximize: bool, epsilon: float) -> 
     if method == "lp":
         return linear_program(system, maximize)
     if method == "pi":
-        return policy_iteration(system, maximize)
+        return quotient_policy_iteration(system) if maximize else policy_iteration(system, False)
     if method == "ii":
         return interval_iteration(system, maximize, epsilon)
     return value_iteration(system, maximize, epsilon)
