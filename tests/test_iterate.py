@@ -492,3 +492,21 @@ def test_pmax_through_end_components_is_solved_on_their_quotient(tmp_path) -> No
     np.testing.assert_allclose(result.values, storm, rtol=0, atol=1e-12)
     assert result.precision.bound <= 1e-10
     assert verify_policy(mdp, phi, psi, result.policy, result.values) <= result.precision.bound
+
+
+def test_pmax_through_end_components_falls_back_where_no_lifted_policy_is_found(
+    monkeypatch,
+) -> None:
+    """Where rounding leaves a state no row that keeps the lifted values (made so here), policy
+    iteration runs on the model alone, with the same values."""
+    from ridegen.errors import SourceText
+    from ridegen.prism import load_model
+
+    mdp = load_model(SourceText(OBSTACLES, "obstacles.nm")).mdp
+    system, _ = system_of(mdp, ~mdp.labels["bad"], mdp.labels["goal"], True)
+    lifted = iterate.quotient_policy_iteration(system)
+    monkeypatch.setattr(iterate, "MONOTONE_SLACK", -1.0)
+    alone = iterate.quotient_policy_iteration(system)
+    assert "end_components" in lifted.stats and "end_components" not in alone.stats
+    assert alone.stats["iterations"] > 1 and alone.precision.kind == "verified"
+    np.testing.assert_allclose(alone.values, lifted.values, rtol=0, atol=1e-12)
