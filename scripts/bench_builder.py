@@ -103,33 +103,28 @@ module m
 endmodule
 """
 
+
+def counters(variables: str, update: str) -> str:
+    """A line through a product space too large to expand whole: ``update`` taken for sure or
+    with probability 1/2 (else the state stays), until x reaches 10^5."""
+    return f"""mdp
+module m
+  x : [0..100000] init 0;
+{variables}
+  [a] x<100000 -> 0.5:{update} + 0.5:true;
+  [b] x<100000 -> {update};
+endmodule
+"""
+
+
 # Counters moving together, at different rates (y every tenth step of x, c modulo 10) and
-# wrapping (c modulo 100): each a line through a product space too large to expand whole.
-TOGETHER = """mdp
-module m
-  x : [0..100000] init 0;
-  y : [0..100000] init 100000;
-  [a] x<100000 -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:true;
-  [b] x<100000 -> (x'=x+1)&(y'=y-1);
-endmodule
-"""
-RATES = """mdp
-module m
-  x : [0..100000] init 0;
-  y : [0..100000] init 0;
-  c : [0..9] init 0;
-  [a] x<100000 -> 0.5:(x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?min(y+1,100000):y) + 0.5:true;
-  [b] x<100000 -> (x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?min(y+1,100000):y);
-endmodule
-"""
-WRAPPING = """mdp
-module m
-  x : [0..100000] init 0;
-  c : [0..99] init 0;
-  [a] x<100000 -> 0.5:(x'=x+1)&(c'=mod(c+1,100)) + 0.5:true;
-  [b] x<100000 -> (x'=x+1)&(c'=mod(c+1,100));
-endmodule
-"""
+# wrapping (c modulo 100).
+TOGETHER = counters("  y : [0..100000] init 100000;", "(x'=x+1)&(y'=y-1)")
+RATES = counters(
+    "  y : [0..100000] init 0;\n  c : [0..9] init 0;",
+    "(x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?min(y+1,100000):y)",
+)
+WRAPPING = counters("  c : [0..99] init 0;", "(x'=x+1)&(c'=mod(c+1,100))")
 
 
 @dataclass

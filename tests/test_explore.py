@@ -15,8 +15,8 @@ from test_prism_builder import (
     QVBS,
     assert_same_as_storm,
     assert_same_model,
-    build_windowed,
     storm_build,
+    window_layers,
 )
 
 from ridegen.errors import RidegenError, SourceText
@@ -353,11 +353,7 @@ def test_windows_of_keys_of_several_words_are_breadth_first_search(
     monkeypatch.setattr(explore._Window, "__init__", init)
     commands, max_states, discarded, high, init = WIDE[what]
     text = WIDE_COUNTER.format(high=high, init=init, commands=commands.replace("N", str(high)))
-    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "wide.nm"), max_states)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
+    calls = window_layers(monkeypatch, SourceText(text, "wide.nm"), max_states)
     assert set(words) == {3}
     assert any(c is not None and c > 1 for c in calls)  # windows did layers at once
     assert (None in calls) == discarded

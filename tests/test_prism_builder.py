@@ -754,8 +754,11 @@ def test_a_normalised_distribution_warns_after_a_discarded_expansion(
 # windows of keys from small frontiers, against breadth-first search ------------------------------
 
 
-def build_windowed(monkeypatch: pytest.MonkeyPatch, source: SourceText, max_states: int):
-    """The model (or its error) by breadth-first search alone, and with windows of keys."""
+def window_layers(
+    monkeypatch: pytest.MonkeyPatch, source: SourceText, max_states: int
+) -> list[int | None]:
+    """The layers each window did (None: discarded), once the model (or its error) with windows
+    of keys has been found equal to breadth-first search's alone."""
     results = []
     for window_min in (1 << 62, 1):
         calls: list[int | None] = []
@@ -777,7 +780,11 @@ def build_windowed(monkeypatch: pytest.MonkeyPatch, source: SourceText, max_stat
         results.append(calls)
     searched, search_calls, windowed, window_calls = results
     assert search_calls == []
-    return searched, windowed, window_calls
+    if isinstance(searched, str):
+        assert windowed == searched
+    else:
+        assert_same_model(searched, windowed)
+    return window_calls
 
 
 COUNTER = "mdp\nmodule m\n  x : [0..{high}] init 0;\n{commands}\nendmodule\n"
@@ -814,11 +821,7 @@ def test_windows_of_keys_are_breadth_first_search(
 ) -> None:
     commands, max_states, discarded = DEEP[what]
     text = COUNTER.format(high=10**12, commands=commands.replace("N", str(10**12)))
-    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "w.nm"), max_states)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
+    calls = window_layers(monkeypatch, SourceText(text, "w.nm"), max_states)
     assert any(c is not None and c > 1 for c in calls)  # windows did layers at once
     assert (None in calls) == discarded
 
@@ -845,22 +848,6 @@ module m
 {commands}
 endmodule
 """
-
-
-@pytest.mark.parametrize("what", sorted(BESIDE))
-def test_windows_are_boxes_of_values_around_the_frontier(
-    monkeypatch: pytest.MonkeyPatch, what: str
-) -> None:
-    commands, max_states, discarded = BESIDE[what]
-    init = 5000 if what == "counting down" else 0
-    text = BESIDE_COUNTER.format(init=init, commands=commands.replace("N", str(2**40)))
-    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "b.nm"), max_states)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
-    assert max(c or 0 for c in calls) > 1000  # windows did many layers at once
-    assert (None in calls) == discarded
 
 
 # Counters that move together or at different rates lie on a line through the product space: a
@@ -894,20 +881,38 @@ endmodule
 """
 
 
-@pytest.mark.parametrize("what", sorted(TUBES))
-def test_windows_are_tubes_along_moving_counters(
-    monkeypatch: pytest.MonkeyPatch, what: str
-) -> None:
-    commands, max_states, discarded = TUBES[what]
-    text = TUBE_COUNTERS.format(commands=commands.replace("N", "20000"))
-    searched, windowed, calls = build_windowed(monkeypatch, SourceText(text, "t.nm"), max_states)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
+WINDOWS = {  # the model, the state limit, discards, and whether the search passes them
+    **{
+        f"box: {what}": (
+            BESIDE_COUNTER.format(
+                init=5000 if what == "counting down" else 0,
+                commands=commands.replace("N", str(2**40)),
+            ),
+            max_states,
+            discarded,
+            False,
+        )
+        for what, (commands, max_states, discarded) in BESIDE.items()
+    },
+    **{
+        f"tube: {what}": (
+            TUBE_COUNTERS.format(commands=commands.replace("N", "20000")),
+            max_states,
+            discarded,
+            True,
+        )
+        for what, (commands, max_states, discarded) in TUBES.items()
+    },
+}
+
+
+@pytest.mark.parametrize("what", sorted(WINDOWS))
+def test_windows_do_many_layers_at_once(monkeypatch: pytest.MonkeyPatch, what: str) -> None:
+    text, max_states, discarded, passed = WINDOWS[what]
+    calls = window_layers(monkeypatch, SourceText(text, "w.nm"), max_states)
     assert (None in calls) == discarded
-    # windows did many layers at once, after a discard too
-    after = calls[calls.index(None) + 1 :] if discarded else calls
+    # after a discard too, where the search gets past what discarded it
+    after = calls[calls.index(None) + 1 :] if discarded and passed else calls
     assert max(c or 0 for c in after) > 1000
 
 
@@ -916,19 +921,14 @@ def test_windows_on_random_lines(monkeypatch: pytest.MonkeyPatch, seed: int) -> 
     """Random counters along lines, with errors and warnings on the way or beside it: the
     windows find what breadth-first search does."""
     source = SourceText(random_line_model(random.Random(seed)), f"line{seed}.nm")
-    searched, windowed, calls = build_windowed(monkeypatch, source, 10**6)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
+    calls = window_layers(monkeypatch, source, 10**6)
     assert calls
 
 
 @pytest.mark.parametrize("seed", range(20))
 def test_windows_of_keys_on_random_models(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
     source = SourceText(random_prism_model(random.Random(seed)), f"random{seed}.nm")
-    searched, windowed, calls = build_windowed(monkeypatch, source, 10**6)
-    assert_same_model(searched, windowed)
+    calls = window_layers(monkeypatch, source, 10**6)
     assert calls
 
 
@@ -937,11 +937,7 @@ def test_windows_of_keys_within_the_state_limit(
     monkeypatch: pytest.MonkeyPatch, limit: int
 ) -> None:
     source = SourceText(random_prism_model(random.Random(3)), "random3.nm")
-    searched, windowed, _ = build_windowed(monkeypatch, source, limit)
-    if isinstance(searched, str):
-        assert windowed == searched
-    else:
-        assert_same_model(searched, windowed)
+    window_layers(monkeypatch, source, limit)
 
 
 def fraction_sums(num: np.ndarray, den: np.ndarray, starts: np.ndarray) -> list[Fraction]:

@@ -146,11 +146,11 @@ class _Window:
     along their way: the box of the frontier's values (one more on each side of the moving
     ones; a moving variable of at most :data:`SMALL_RANGE` values over the values frontiers
     took, one more each side) shifted by the frontier's velocity once per layer ahead, as
-    many layers as fit. Counters
-    moving together, or at different rates, lie on a line that a box of values holds only with
-    the square of its length. Where nothing moved or there is no previous frontier, a box of
-    the frontier's values widened both ways. From 2048 states, doubled while the layers it
-    does pay for it, halved when they do not, none while the frontier meets a discarded one."""
+    many layers as fit. Counters moving together, or at different rates, lie on a line that a
+    box of values holds only with the square of its length. Where nothing moved or there is
+    no previous frontier, a box of the frontier's values widened both ways. From 2048 states,
+    doubled while the layers it does pay for it, halved when they do not, and while the
+    frontier meets a discarded window (see :meth:`discarded`)."""
 
     def __init__(self, layout: Layout) -> None:
         self.layout = layout
@@ -238,12 +238,12 @@ class _Window:
             fixed_hi = np.where(full, self.end, np.where(small, small_hi, high + 1))
             fixed_lo[shifted], fixed_hi[shifted] = 0, 1
             fixed = math.prod((fixed_hi - fixed_lo).tolist())
-            first = math.prod((high[shifted] - low[shifted] + 3).tolist())  # shifted, at first
-            if first * fixed > self.size:
+            opening = math.prod((high[shifted] - low[shifted] + 3).tolist())  # the first box
+            if opening * fixed > self.size:
                 return False
             # about how many points each step adds to the shifted variables' boxes
             share = np.minimum(speed[shifted] / (high[shifted] - low[shifted] + 3), 1.0)
-            added = max(1.0, first * (1.0 - float(np.prod(1.0 - share))))
+            added = max(1.0, opening * (1.0 - float(np.prod(1.0 - share))))
             # each layer the window does holds a new state: no more layers than its size
             ahead = max(1, int(min(1.25 * self.size / fixed / added, self.size)))
             # a variable that would cross its whole range (or wrap) within the layers ahead
