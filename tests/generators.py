@@ -102,18 +102,21 @@ endmodule
 def random_line_model(rng: random.Random) -> str:
     """A random deep MDP whose states lie on a line through a product space too large to
     expand whole: x (to 2^40) steps up by 1-3 and y by the same times a rate, with a small
-    counter c beside them, or y counts the wraps of c modulo a few; with an error or a warning
-    on the way or beside it."""
+    counter c beside them, or y counts the wraps of c modulo a few; r follows x modulo 20-100,
+    wrapping round its range; with an error or a warning on the way or beside it."""
     wrap = rng.choice([2, 3, 10])
+    cycle = rng.choice([20, 37, 100])
     end = rng.randint(200, 800)
     rate = rng.choice([-2, -1, 1, 2])
     by_wraps = rng.random() < 0.4
 
     def update() -> str:
         if by_wraps:
-            return rng.choice([f"(x'=x+1)&(c'=mod(c+1,{wrap}))&(y'=c={wrap - 1}?y+1:y)", "true"])
+            counts = f"(x'=x+1)&(c'=mod(c+1,{wrap}))&(y'=c={wrap - 1}?y+1:y)"
+            return rng.choice([f"{counts}&(r'=mod(r+1,{cycle}))", "true"])
         step = rng.randint(1, 3)
-        return f"(x'=x+{step})&(y'=y+{rate * step})&(c'=mod(c+{rng.randint(0, 1)},{wrap}))"
+        moves = f"(x'=x+{step})&(y'=y+{rate * step})&(r'=mod(r+{step},{cycle}))"
+        return f"{moves}&(c'=mod(c+{rng.randint(0, 1)},{wrap}))"
 
     lines = [
         "mdp",
@@ -121,6 +124,7 @@ def random_line_model(rng: random.Random) -> str:
         "  x : [0..1099511627776] init 0;",
         "  y : [0..1099511627776] init 1000000;",
         f"  c : [0..{wrap - 1}] init 0;",
+        f"  r : [0..{cycle - 1}] init 0;",
         f"  [a] x<{end} -> 0.5:{update()} + 0.5:{update()};",
     ]
     if rng.random() < 0.7:

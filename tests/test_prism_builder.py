@@ -852,12 +852,13 @@ endmodule
 
 # Counters that move together or at different rates lie on a line through the product space: a
 # box of values around the frontier holds a few layers of it, a tube along its way holds many.
-TUBES = {  # commands over x, y (both to 2^40) and c (0..9), the state limit, discards
+TUBES = {  # commands over x, y (both to 2^40), c (0..9) and w (0..99), the state limit, discards
     "together": ("[a] x<N -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:true;", 10**6, False),
     "at different rates": (
         "[a] x<N -> 0.5:(x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?y+1:y) + 0.5:true;\n"
         "[b] x<N -> (x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?y+1:y);", 10**6, False
     ),
+    "wrapping": ("[a] x<N -> 0.5:(x'=x+1)&(w'=mod(w+1,100)) + 0.5:true;", 10**6, False),
     "two ways at once": ("[a] x<N -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:(x'=x+2)&(y'=y-2);",
                          10**6, False),
     "past an error beside the way": (  # c toggles 0, 1: windows hold c=2 too
@@ -876,6 +877,7 @@ module m
   x : [0..1099511627776] init 0;
   y : [0..1099511627776] init 1000000;
   c : [0..9] init 0;
+  w : [0..99] init 0;
 {commands}
 endmodule
 """

@@ -146,8 +146,9 @@ class _Window:
     along their way: the box of the frontier's values (one more on each side of the moving
     ones; a moving variable of at most :data:`SMALL_RANGE` values over the values frontiers
     took, one more each side) shifted by the frontier's velocity once per layer ahead, as
-    many layers as fit. Counters moving together, or at different rates, lie on a line that a
-    box of values holds only with the square of its length. Where nothing moved or there is
+    many layers as fit; a counter seen going round its range (modulo 100) goes round it in the
+    tube too. Counters moving together, or at different rates, lie on a line that a box of
+    values holds only with the square of its length. Where nothing moved or there is
     no previous frontier, a box of the frontier's values widened both ways. From 2048 states,
     doubled while the layers it does pay for it, halved when they do not, and while the
     frontier meets a discarded window (see :meth:`discarded`)."""
@@ -166,6 +167,8 @@ class _Window:
         # the variables seen moving: one toggling may look still after an even number of layers
         self.moved = np.zeros(len(layout.radix), dtype=bool)
         self.taken = (self.end - 1, self.first)  # the lowest and highest values frontiers had
+        self.velocity: np.ndarray | None = None  # per layer, as last measured
+        self.wraps = np.zeros(len(layout.radix), dtype=bool)  # seen moving round its range
 
     def fits(self, frontier: np.ndarray, layers: int) -> bool:
         """Whether a window fits beside ``frontier``, ``layers`` layers after the frontier of
@@ -185,7 +188,16 @@ class _Window:
         self.taken = (np.minimum(self.taken[0], low), np.maximum(self.taken[1], high))
         if seen is None or not self.moved.any():
             return self._box(low, high)
-        v_low, v_high = (low - seen[0]) / layers, (high - seen[1]) / layers
+        moved_low, moved_high = low - seen[0], high - seen[1]
+        if self.velocity is not None:
+            # the move modulo the range nearest the last velocity: a counter that wraps
+            radix = self.end - self.first
+            turns = np.rint((self.velocity * layers - moved_low) / radix).astype(np.int64)
+            turns[~self.moved] = 0
+            moved_low, moved_high = moved_low + turns * radix, moved_high + turns * radix
+            self.wraps |= turns != 0
+        v_low, v_high = moved_low / layers, moved_high / layers
+        self.velocity = (v_low + v_high) / 2
         return self._tube(low, high, v_low, v_high, 1.0 / layers)
 
     def _box(self, low: np.ndarray, high: np.ndarray) -> bool:
@@ -248,7 +260,7 @@ class _Window:
             ahead = max(1, int(min(1.25 * self.size / fixed / added, self.size)))
             # a variable that would cross its whole range (or wrap) within the layers ahead
             # ends the tube there: taken over its whole range where that fits
-            crossing = moving & ~small & ~full & (speed * ahead > radix)
+            crossing = moving & ~small & ~full & ~self.wraps & (speed * ahead > radix)
             if not crossing.any() or fixed * math.prod(radix[crossing].tolist()) > self.size:
                 break
             full |= crossing
@@ -257,8 +269,9 @@ class _Window:
         slack = 1 + np.floor(steps * spread)
         box_lo = np.floor(low[shifted] + steps * v_low[shifted] - slack).astype(np.int64)
         box_hi = np.ceil(high[shifted] + steps * v_high[shifted] + slack).astype(np.int64) + 1
-        box_lo = np.maximum(box_lo, self.first[shifted])
-        box_hi = np.minimum(box_hi, self.end[shifted])
+        wraps = self.wraps[shifted]  # its boxes go round the range
+        box_lo = np.where(wraps, box_lo, np.maximum(box_lo, self.first[shifted]))
+        box_hi = np.minimum(box_hi, np.where(wraps, box_lo + radix[shifted], self.end[shifted]))
         widths = np.maximum(box_hi - box_lo, 0)
         # the boxes' points, first in doubles (a wide box's product may pass int64)
         total = np.cumsum(np.prod(widths.astype(np.float64), axis=1))
@@ -275,6 +288,9 @@ class _Window:
             width = widths[step, v]
             values[:, v] = box_lo[step, v] + rest % width
             rest //= width
+        if wraps.any():
+            first, span = self.first[shifted][wraps], radix[shifted][wraps]
+            values[:, wraps] = first + (values[:, wraps] - first) % span
         distinct, where = unique_rows(values)
         met = np.full(len(distinct), ahead + 1, dtype=np.int64)  # the first step holding each
         np.minimum.at(met, where, step)
