@@ -136,8 +136,11 @@ def monotone_policy(system: MaybeSystem, x: np.ndarray, maximize: bool) -> tuple
     """A policy certified by a bound ``x`` on the optimal values, without a linear solve.
 
     Pmax, x a lower bound with T x >= x (value iteration from 0 and the lower bound of
-    interval iteration only grow): take only rows with ``T_row x >= x`` that make progress
-    towards Qyes; the policy is proper and T_policy x >= x, so its value is at least x.
+    interval iteration only grow): among the rows with ``T_row x >= x``, the most probable way
+    towards Qyes (:func:`most_probable_policy`; a breadth-first attractor may take a row that
+    makes progress only by a slip of probability 0.1, at each of many states in a row: a
+    chain that takes 10^k steps, and badly conditioned); the policy is proper and
+    T_policy x >= x, so its value is at least x.
     Pmin, x an upper bound with T x <= x (the upper bound from 1 only shrinks): rows attaining
     the minimum at x give T_policy x <= x, and every policy is proper, so its value is at most
     x. Comparisons allow :data:`MONOTONE_SLACK` for rounding. Returns the rows and whether the
@@ -146,7 +149,7 @@ def monotone_policy(system: MaybeSystem, x: np.ndarray, maximize: bool) -> tuple
     if not maximize:
         return min_policy(system, x, MONOTONE_SLACK), False
     monotone = system.q(x) >= x[system.row_state] - MONOTONE_SLACK
-    rows = attractor(system, monotone)
+    rows = most_probable_policy(system, monotone)
     if np.all(rows >= 0):
         return rows, False
     rows, _ = max_policy(system, x, MONOTONE_SLACK)
@@ -521,7 +524,7 @@ def quotient_policy_iteration(system: MaybeSystem) -> Solution:
     each state a look-ahead's reach at a time (a grid with obstacles, where the robot may
     wander anywhere between them: 20 rounds at 90,601 states, 43 at 491,401). On the quotient,
     each component is one state whose rows are its ways out. Its values, lifted, give a proper
-    policy that attains them (as :func:`monotone_policy`: rows at least as good as the
+    policy that attains them (:func:`monotone_policy`: among the rows at least as good as the
     values, the most probable way towards Qyes), from which policy iteration on the system
     solves, verifies and certifies as always, usually in one round. Where no such policy is
     found (rounding), policy iteration on the system alone.
@@ -530,12 +533,8 @@ def quotient_policy_iteration(system: MaybeSystem) -> Solution:
     if quotient.n_components == 0:
         return policy_iteration(system, True)
     inner = policy_iteration(quotient.system, True)
-    x = inner.values[quotient.state_of]
-    # the most probable way out among the rows that keep the values: the breadth-first
-    # attractor may take a row that makes progress only by a slip of probability 0.1, at each
-    # of a component's states in a row (a chain that takes 10^k steps, badly conditioned)
-    rows = most_probable_policy(system, system.q(x) >= x[system.row_state] - MONOTONE_SLACK)
-    if np.any(rows < 0):
+    rows, fallback = monotone_policy(system, inner.values[quotient.state_of], True)
+    if fallback:
         return policy_iteration(system, True)
     # Only strictly better choices from here: a look-ahead would take any of the rows tied
     # within a component, and may leave it only by events of probability 1e-14.
