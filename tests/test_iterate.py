@@ -510,3 +510,20 @@ def test_pmax_through_end_components_falls_back_where_no_lifted_policy_is_found(
     assert "end_components" in lifted.stats and "end_components" not in alone.stats
     assert alone.stats["iterations"] > 1 and alone.precision.kind == "verified"
     np.testing.assert_allclose(alone.values, lifted.values, rtol=0, atol=1e-12)
+
+
+def test_pmax_lifted_from_the_quotient_takes_the_most_probable_way_out() -> None:
+    """The lifted policy leaves each region the most probable way: the breadth-first attractor
+    took rows that progress only by a slip of 0.1, at state after state, and its chain's values
+    were bounded within 2.0e-10 only at 10,201 states (1.2e-12 now)."""
+    from ridegen.check.reach import until
+    from ridegen.errors import SourceText
+    from ridegen.prism import load_model
+
+    text = OBSTACLES.replace("const int N = 40;", "const int N = 100;")
+    mdp = load_model(SourceText(text, "obstacles.nm")).mdp
+    phi, psi = ~mdp.labels["bad"], mdp.labels["goal"]
+    result = until(mdp, phi, psi, True, method="pi", exact=False)
+    assert result.stats["end_components"] > 0 and result.stats["iterations"] == 1
+    assert result.precision.bound <= 1e-11
+    assert verify_policy(mdp, phi, psi, result.policy, result.values) <= result.precision.bound
