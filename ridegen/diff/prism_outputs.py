@@ -209,11 +209,14 @@ _DOUBLES_HINT = "PRISM prints doubles as Java does, from 4.9E-324 to 1.8E308"
 
 
 def _number_problem(word: str, exact: bool) -> tuple[str, str] | None:
-    """Why a number cannot be read as written, and a hint; or None. Too many digits or too
-    large an exponent to expand (:func:`unreadable`), or, unless exact, beyond doubles; an
-    exact value beyond the largest double could not be compared in doubles either."""
+    """Why a number cannot be read as written, and a hint; or None. A fraction of denominator
+    0, too many digits or too large an exponent to expand (:func:`unreadable`), or, unless
+    exact, beyond doubles; an exact value beyond the largest double could not be compared in
+    doubles either."""
     if word in ("Infinity", "-Infinity", "NaN"):
         return None
+    if re.fullmatch(r"-?\d+/0+", word):
+        return "has denominator 0", "PRISM prints an infinite or undefined value as Infinity or NaN"
     limit = MAX_FRACTION_DIGITS if "/" in word else MAX_DIGITS
     for part in word.lstrip("-").split("/"):
         why = unreadable(part, limit)
@@ -238,7 +241,7 @@ def _problem_error(source: SourceText, parsed: _Parsed, line: int, column: int) 
 def _parse_value(text: str) -> _Parsed | None:
     """A PRISM result value with its parenthesised claims, or None if it is not one value."""
     match = _VALUE_RE.fullmatch(text.strip())
-    if match is None or re.fullmatch(r"-?\d+/0+", match.group("value")):
+    if match is None:
         return None
     word = match.group("value")
     claims = _GROUP_RE.findall(match.group("rest"))
