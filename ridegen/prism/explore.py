@@ -218,7 +218,7 @@ class _Window:
             reach *= 2
         if np.array_equal(lo, low) and np.array_equal(hi, high + 1):
             return False  # every variable is at its ends
-        values = lo + _box_offsets(hi - lo)
+        values, _ = _box_points(lo[None], (hi - lo)[None])
         self._hold(values)
         return True
 
@@ -264,7 +264,7 @@ class _Window:
             if not crossing.any() or fixed * math.prod(radix[crossing].tolist()) > self.size:
                 break
             full |= crossing
-        fixed = _box_offsets(fixed_hi - fixed_lo) + fixed_lo
+        fixed, _ = _box_points(fixed_lo[None], (fixed_hi - fixed_lo)[None])
         steps = np.arange(ahead + 1, dtype=np.float64)[:, None]
         slack = 1 + np.floor(steps * spread)
         box_lo = np.floor(low[shifted] + steps * v_low[shifted] - slack).astype(np.int64)
@@ -278,16 +278,7 @@ class _Window:
         ahead = int(np.searchsorted(total, TUBE_WORK * self.size, side="right")) - 1
         if ahead < 1:
             return False
-        widths = widths[: ahead + 1]
-        points = np.prod(widths, axis=1)
-        total = np.cumsum(points)
-        step = np.repeat(np.arange(ahead + 1, dtype=np.int64), points)
-        rest = np.arange(int(total[-1]), dtype=np.int64) - (total - points)[step]
-        values = np.empty((len(rest), len(shifted)), dtype=np.int64)
-        for v in range(len(shifted) - 1, -1, -1):
-            width = widths[step, v]
-            values[:, v] = box_lo[step, v] + rest % width
-            rest //= width
+        values, step = _box_points(box_lo[: ahead + 1], widths[: ahead + 1])
         if wraps.any():
             first, span = self.first[shifted][wraps], radix[shifted][wraps]
             values[:, wraps] = first + (values[:, wraps] - first) % span
@@ -354,16 +345,19 @@ class _Window:
         self.size //= 2
 
 
-def _box_offsets(widths: np.ndarray) -> np.ndarray:
-    """Every point of a box of these widths from 0, in mixed-radix order (first most
-    significant)."""
-    sizes = widths.tolist()
-    points = np.empty((math.prod(sizes), len(sizes)), dtype=np.int64)
-    rest = np.arange(len(points), dtype=np.int64)
-    for v in range(len(sizes) - 1, -1, -1):
-        points[:, v] = rest % sizes[v]
-        rest //= sizes[v]
-    return points
+def _box_points(lows: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every point of each box (row i: from ``lows[i]``, ``widths[i]`` wide), box by box, each
+    in mixed-radix order (first variable most significant), and the box each point is of."""
+    points = np.prod(widths, axis=1)
+    total = np.cumsum(points)
+    box = np.repeat(np.arange(len(widths), dtype=np.int64), points)
+    rest = np.arange(int(total[-1]) if len(total) else 0, dtype=np.int64) - (total - points)[box]
+    values = np.empty((len(rest), widths.shape[1]), dtype=np.int64)
+    for v in range(widths.shape[1] - 1, -1, -1):
+        width = widths[box, v]
+        values[:, v] = lows[box, v] + rest % width
+        rest //= width
+    return values, box
 
 
 class _Rows:
