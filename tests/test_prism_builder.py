@@ -859,6 +859,9 @@ TUBES = {  # commands over x, y (both to 2^40), c (0..9) and w (0..99), the stat
         "[b] x<N -> (x'=x+1)&(c'=mod(c+1,10))&(y'=c=9?y+1:y);", 10**6, False
     ),
     "wrapping": ("[a] x<N -> 0.5:(x'=x+1)&(w'=mod(w+1,100)) + 0.5:true;", 10**6, False),
+    "a small counter that stops wrapping": (
+        "[a] x<N -> 0.5:(x'=x+1)&(c'=x<5000?mod(c+1,10):c) + 0.5:true;", 10**6, False
+    ),
     "two ways at once": ("[a] x<N -> 0.5:(x'=x+1)&(y'=y-1) + 0.5:(x'=x+2)&(y'=y-2);",
                          10**6, False),
     "past an error beside the way": (  # c toggles 0, 1: windows hold c=2 too
@@ -916,6 +919,17 @@ def test_windows_do_many_layers_at_once(monkeypatch: pytest.MonkeyPatch, what: s
     # after a discard too, where the search gets past what discarded it
     after = calls[calls.index(None) + 1 :] if discarded and passed else calls
     assert max(c or 0 for c in after) > 1000
+
+
+@pytest.mark.parametrize("what", ["together", "at different rates", "wrapping"])
+def test_tubes_follow_small_counters(monkeypatch: pytest.MonkeyPatch, what: str) -> None:
+    """A counter modulo 10 stepping with x is shifted along the tube, not taken over all its
+    values (then a window of 2^16 states held 1,588 layers at different rates): the tube
+    holds a few states a layer, most of them reached."""
+    commands, max_states, _ = TUBES[what]
+    text = TUBE_COUNTERS.format(commands=commands.replace("N", "20000"))
+    calls = window_layers(monkeypatch, SourceText(text, "w.nm"), max_states)
+    assert max(c or 0 for c in calls) > explore.WINDOW_MAX / 16
 
 
 @pytest.mark.parametrize("seed", range(16))

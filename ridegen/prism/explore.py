@@ -63,12 +63,13 @@ WINDOW_MIN, WINDOW_MAX = 256, 1 << 16
 """The sizes in states of the windows expanded around small frontiers (``_expand_window``)."""
 
 SMALL_RANGE = 16
-"""A moving variable of at most this many values is not shifted in a window (``_Window``):
-its velocity says little (a counter modulo 10 wraps, a flag toggles)."""
+"""A moving variable of at most this many values is not shifted in a window (``_Window``)
+unless it goes round its range at a steady velocity: its velocity says little (a counter
+modulo 10 wraps, a flag toggles)."""
 
 TUBE_WORK = 4
 """The points a tube (``_Window._tube``) may generate, in windows' sizes: consecutive layers'
-boxes overlap."""
+boxes overlap (by as much as the last tube's did, 1.25 times that)."""
 
 SUM_TOLERANCE = 1e-5  # PRISM's default tolerance for distributions that do not sum to one
 _BATCH = 1 << 18  # frontier rows expanded at once, to bound memory
@@ -168,7 +169,13 @@ class _Window:
         self.moved = np.zeros(len(layout.radix), dtype=bool)
         self.taken = (self.end - 1, self.first)  # the lowest and highest values frontiers had
         self.velocity: np.ndarray | None = None  # per layer, as last measured
+        self.velocities: tuple[np.ndarray, np.ndarray] | None = None  # of the spans' ends
+        self.measured = np.ones(len(layout.radix))  # the layers the velocities have held
         self.wraps = np.zeros(len(layout.radix), dtype=bool)  # seen moving round its range
+        # small variables going round their range at one velocity, measured twice: shifted,
+        # as long as the frontier does not hold all their values
+        self.steady = np.zeros(len(layout.radix), dtype=bool)
+        self.overlap = float(TUBE_WORK)  # the last tube's points per distinct point
 
     def fits(self, frontier: np.ndarray, layers: int) -> bool:
         """Whether a window fits beside ``frontier``, ``layers`` layers after the frontier of
@@ -197,8 +204,22 @@ class _Window:
             moved_low, moved_high = moved_low + turns * radix, moved_high + turns * radix
             self.wraps |= turns != 0
         v_low, v_high = moved_low / layers, moved_high / layers
-        self.velocity = (v_low + v_high) / 2
-        return self._tube(low, high, v_low, v_high, 1.0 / layers)
+        velocity = (v_low + v_high) / 2
+        if self.velocity is not None:
+            self.steady = (
+                self.wraps
+                & (high - low + 1 < self.end - self.first)  # over all its values it only stays
+                & (v_low == v_high)
+                & (np.abs(velocity - self.velocity) <= 1.0 / layers)
+            )
+        self.velocity = velocity
+        if self.velocities is not None:
+            held = (v_low == self.velocities[0]) & (v_high == self.velocities[1])
+            self.measured = np.where(held, self.measured + layers, layers)
+        else:
+            self.measured = np.full(len(low), float(layers))
+        self.velocities = (v_low, v_high)
+        return self._tube(low, high, v_low, v_high, 1.0 / self.measured)
 
     def _box(self, low: np.ndarray, high: np.ndarray) -> bool:
         """The frontier's box, the variables not at their ends widened both ways, the reach
@@ -228,18 +249,24 @@ class _Window:
         high: np.ndarray,
         v_low: np.ndarray,
         v_high: np.ndarray,
-        spread: float,
+        spread: np.ndarray,
     ) -> bool:
         """The frontier's box shifted by its velocity once per layer ahead: the keys of the
-        first layers whose boxes together hold at most the window's size. A velocity measured
-        over n layers is known to 1/n a layer (the spans are integers): the boxes widen by
-        ``spread`` on each side every layer, from one value."""
+        first layers whose boxes together hold at most the window's size. A velocity that has
+        held over n layers (the same in consecutive measurements) is known to 1/n a layer (the
+        spans are integers): the boxes widen by ``spread`` on each side every layer, from one
+        value where the velocity is not whole (a counter up one every tenth layer moves at some
+        layers, not at others)."""
         moving = self.moved
         speed = np.maximum(np.abs(v_low), np.abs(v_high))
         radix = self.end - self.first
-        small = moving & (radix <= SMALL_RANGE)  # over the values taken, one more each side
+        # over the values taken, one more each side, unless steady
+        small = moving & (radix <= SMALL_RANGE) & ~self.steady
         small_lo = np.maximum(self.taken[0] - 1, self.first)
         small_hi = np.minimum(self.taken[1] + 2, self.end)
+        # a whole velocity moves the box by whole values; any other one by whole values
+        # at some layers, not others (y up one every tenth layer): one more each side
+        margin = np.where((v_low == np.rint(v_low)) & (v_high == np.rint(v_high)), 0, 1)
         full = np.zeros(len(low), dtype=bool)
         while True:
             shifted = np.flatnonzero(moving & ~small & ~full)
@@ -250,11 +277,12 @@ class _Window:
             fixed_hi = np.where(full, self.end, np.where(small, small_hi, high + 1))
             fixed_lo[shifted], fixed_hi[shifted] = 0, 1
             fixed = math.prod((fixed_hi - fixed_lo).tolist())
-            opening = math.prod((high[shifted] - low[shifted] + 3).tolist())  # the first box
+            width = high[shifted] - low[shifted] + 1 + 2 * margin[shifted]
+            opening = math.prod(width.tolist())  # the first box
             if opening * fixed > self.size:
                 return False
             # about how many points each step adds to the shifted variables' boxes
-            share = np.minimum(speed[shifted] / (high[shifted] - low[shifted] + 3), 1.0)
+            share = np.minimum(speed[shifted] / width, 1.0)
             added = max(1.0, opening * (1.0 - float(np.prod(1.0 - share))))
             # each layer the window does holds a new state: no more layers than its size
             ahead = max(1, int(min(1.25 * self.size / fixed / added, self.size)))
@@ -266,7 +294,7 @@ class _Window:
             full |= crossing
         fixed, _ = _box_points(fixed_lo[None], (fixed_hi - fixed_lo)[None])
         steps = np.arange(ahead + 1, dtype=np.float64)[:, None]
-        slack = 1 + np.floor(steps * spread)
+        slack = np.floor(steps * spread[shifted]) + margin[shifted]
         box_lo = np.floor(low[shifted] + steps * v_low[shifted] - slack).astype(np.int64)
         box_hi = np.ceil(high[shifted] + steps * v_high[shifted] + slack).astype(np.int64) + 1
         wraps = self.wraps[shifted]  # its boxes go round the range
@@ -275,16 +303,23 @@ class _Window:
         widths = np.maximum(box_hi - box_lo, 0)
         # the boxes' points, first in doubles (a wide box's product may pass int64)
         total = np.cumsum(np.prod(widths.astype(np.float64), axis=1))
-        ahead = int(np.searchsorted(total, TUBE_WORK * self.size, side="right")) - 1
+        work = min(TUBE_WORK, 1.25 * self.overlap) * self.size
+        ahead = int(np.searchsorted(total, work, side="right")) - 1
         if ahead < 1:
             return False
         values, step = _box_points(box_lo[: ahead + 1], widths[: ahead + 1])
         if wraps.any():
             first, span = self.first[shifted][wraps], radix[shifted][wraps]
             values[:, wraps] = first + (values[:, wraps] - first) % span
-        distinct, where = unique_rows(values)
-        met = np.full(len(distinct), ahead + 1, dtype=np.int64)  # the first step holding each
-        np.minimum.at(met, where, step)
+        lo, hi = box_lo[: ahead + 1], box_hi[: ahead + 1]
+        apart = ~wraps & (np.all(lo[1:] >= hi[:-1], axis=0) | np.all(hi[1:] <= lo[:-1], axis=0))
+        if apart.any():  # a variable's spans one after another: no two boxes meet
+            distinct, met = values, step
+        else:
+            distinct, where = unique_rows(values)
+            met = np.full(len(distinct), ahead + 1, dtype=np.int64)  # the first step holding it
+            np.minimum.at(met, where, step)
+        self.overlap = len(values) / len(distinct)
         counts = np.cumsum(np.bincount(met, minlength=ahead + 1)) * len(fixed)
         taken = int(np.searchsorted(counts, self.size, side="right")) - 1
         if taken < 1 or counts[taken] == counts[0]:
