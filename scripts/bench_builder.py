@@ -12,12 +12,13 @@ the ratios to Storm within one run, not the seconds across runs.
 
 Workloads: grid worlds written with arithmetic guards and updates (300^2 and 1000^2 states;
 odds1000 with probabilities that depend on the state, exact ones, oddsxy1000 on both
-coordinates: a million valuations), the QVBS models in
-../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the others at their
-listed constants), counters moving together, at different rates and wrapping (10^5 states on
-a line through a product space of 10^10), and a deep counter whose product space is too large
-to expand whole, built until the state limit refuses it, alone, beside two wide variables, and
-after a small variable that changes beside it (Storm is not run on those).
+coordinates: a million valuations, oddscond1000 chosen by conditions, with mod and pow), the
+QVBS models in ../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the
+others at their listed constants), counters moving together, at different rates and wrapping
+(10^5 states on a line through a product space of 10^10), and a deep counter whose product
+space is too large to expand whole, built until the state limit refuses it, alone, beside
+two wide variables, and after a small variable that changes beside it (Storm is not run on
+those).
 """
 
 from __future__ import annotations
@@ -71,6 +72,20 @@ module robot
   y : [0..N] init 0;
   [east]  x<N -> (1+(x+y)/(2*N))/2:(x'=x+1) + (1-(x+y)/(2*N))/2:(y'=min(y+1,N));
   [north] y<N -> (1+y/N)/2:(y'=y+1) + (1-y/N)/2:(x'=min(x+1,N));
+endmodule
+label "goal" = x=N & y=N;
+"""
+
+# Odds chosen by conditions, with mod and pow: exact by array arithmetic too.
+ODDS_COND = """mdp
+const int N = {n};
+module robot
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  [east]  x<N -> (mod(x+y,3)=0 ? 3/4 : 1/4+(x+y)/(4*N)):(x'=x+1)
+               + (mod(x+y,3)=0 ? 1/4 : 3/4-(x+y)/(4*N)):(y'=min(y+1,N));
+  [north] y<N -> (y<N/2 & x>y ? 9/10 : pow(1/2, 1+mod(x,3))):(y'=y+1)
+               + (y<N/2 & x>y ? 1/10 : 1-pow(1/2, 1+mod(x,3))):(x'=min(x+1,N));
 endmodule
 label "goal" = x=N & y=N;
 """
@@ -143,6 +158,7 @@ def workloads() -> list[Workload]:
         Workload("grid1000", "grid1000.nm", text=GRID.format(n=999)),
         Workload("odds1000", "odds1000.nm", text=ODDS.format(n=999)),
         Workload("oddsxy1000", "oddsxy1000.nm", text=ODDS_XY.format(n=999)),
+        Workload("oddscond1000", "oddscond1000.nm", text=ODDS_COND.format(n=999)),
         Workload("pacman20", str(QVBS / "pacman/pacman.nm"), {"MAXSTEPS": "20"}),
         Workload("consensus8192", str(QVBS / "consensus/consensus.2.prism"), {"K": "8192"}),
         Workload("consensus16", str(QVBS / "consensus/consensus.2.prism"), {"K": "16"}),

@@ -76,26 +76,46 @@ def test_decode_of_no_states() -> None:
 
 
 def random_expression(rng: random.Random, depth: int) -> str:
+    """A numeric expression over ints x, y and a Boolean b, well typed as PRISM's checker
+    wants: arithmetic, min, max, floor, ceil, mod, pow and conditions."""
     if depth == 0 or rng.random() < 0.2:
         return rng.choice(
             ["x", "y", str(rng.randint(-9, 9)), f"{rng.randint(1, 9)}/{rng.randint(1, 9)}"]
         )
     a, b = random_expression(rng, depth - 1), random_expression(rng, depth - 1)
+    whole = rng.choice(["x", "y", f"floor({a})", f"ceil({b})", str(rng.randint(-3, 3))])
     return rng.choice(
         [
             f"({a}+{b})", f"({a}-{b})", f"({a}*{b})", f"({a}/{b})", f"-({a})",
             f"min({a},{b})", f"max({a},{b},{rng.randint(-3, 3)})", f"floor({a})", f"ceil({a})",
+            f"({random_condition(rng, depth - 1)} ? {a} : {b})",
+            f"mod({whole}, {rng.choice(['y', str(rng.randint(1, 4))])})",
+            f"pow({rng.choice([a, whole])}, {rng.choice(['y', str(rng.randint(-2, 3)), '4/2'])})",
         ]
     )  # fmt: skip
 
 
-def by_fractions(expr, xs: list[int], ys: list[int]) -> list[Fraction] | None:
+def random_condition(rng: random.Random, depth: int) -> str:
+    if depth == 0 or rng.random() < 0.2:
+        return rng.choice(["b", "(!b)", "true", "false"])
+    a, b = random_expression(rng, depth - 1), random_expression(rng, depth - 1)
+    p, q = random_condition(rng, depth - 1), random_condition(rng, depth - 1)
+    return rng.choice(
+        [
+            f"({a} {rng.choice(['<', '>', '<=', '>=', '=', '!='])} {b})",
+            f"({p} & {q})", f"({p} | {q})", f"({p} => {q})", f"({p} <=> {q})", f"(!{p})",
+            f"({p} = {q})", f"({p} != {q})",
+        ]
+    )  # fmt: skip
+
+
+def by_fractions(expr, xs: list[int], ys: list[int], bs: list[bool]) -> list[Fraction] | None:
     """The expression's values row by row, as the scalar evaluator gives them; None if one
-    is not exact (a division by zero gives a double)."""
+    is not exact (a division by zero gives a double) or is an error (mod by 0)."""
     values = []
-    for x, y in zip(xs, ys, strict=True):
+    for x, y, b in zip(xs, ys, bs, strict=True):
         try:
-            value = ex.evaluate(expr, lambda node, row={"x": x, "y": y}: row[node.name])
+            value = ex.evaluate(expr, lambda node, row={"x": x, "y": y, "b": b}: row[node.name])
         except LocatedError:  # ceil of an infinity, after a division by zero
             return None
         if not ex.is_exact(value):
@@ -104,19 +124,28 @@ def by_fractions(expr, xs: list[int], ys: list[int]) -> list[Fraction] | None:
     return values
 
 
-@pytest.mark.parametrize("seed", range(200))
-def test_rational_arrays_are_the_values_by_fractions(seed: int) -> None:
+def rational_case(seed: int) -> tuple[str, tuple[np.ndarray, np.ndarray] | None, list | None]:
+    """A random expression, its rational_arrays over 12 random rows, and its values there by
+    the scalar evaluator (None if one is not exact)."""
     rng = random.Random(seed)
     text = random_expression(rng, 4)
     expr = parse_expression(SourceText(text, "expr"))
     xs = [rng.randint(-5, 5) for _ in range(12)]
     ys = [rng.randint(-5, 5) for _ in range(12)]
-    columns = {"x": np.array(xs, dtype=np.int64), "y": np.array(ys, dtype=np.int64)}
-    arrays = rational_arrays(expr, columns.__getitem__, 12)
-    expected = by_fractions(expr, xs, ys)
-    if arrays is None:  # a division by zero: these small numbers come nowhere near overflow
-        assert expected is None, text
-        return
+    bs = [rng.random() < 0.5 for _ in range(12)]
+    columns = {
+        "x": np.array(xs, dtype=np.int64),
+        "y": np.array(ys, dtype=np.int64),
+        "b": np.array(bs),
+    }
+    return text, rational_arrays(expr, columns.__getitem__, 12), by_fractions(expr, xs, ys, bs)
+
+
+@pytest.mark.parametrize("seed", range(400))
+def test_rational_arrays_are_the_values_by_fractions(seed: int) -> None:
+    text, arrays, expected = rational_case(seed)
+    if arrays is None:
+        return  # left to the scalar evaluator (see the next test)
     num, den = arrays
     assert expected is not None, text
     assert np.all(den > 0)
@@ -124,14 +153,30 @@ def test_rational_arrays_are_the_values_by_fractions(seed: int) -> None:
     assert np.all(np.gcd(num, den) == 1)  # reduced, as Fractions are
 
 
+def test_rational_arrays_tell_most_exact_values() -> None:
+    """Left to the scalar evaluator, among exact values: those past a division by zero (whose
+    double a floor or ceil may make whole again: ceil(min(5/7, 4/0)) is 1) or near int64."""
+    cases = [rational_case(seed) for seed in range(400)]
+    exact = [(text, arrays) for text, arrays, expected in cases if expected is not None]
+    told = [text for text, arrays in exact if arrays is not None]
+    assert len(exact) > 250
+    assert len(told) > 0.9 * len(exact)
+
+
 @pytest.mark.parametrize(
     "text",
     [
         "x*4611686018427387903",  # beyond int64 on the way
         "x/4611686018427387903 + y/4611686018427387902",
-        "b ? x : y",  # conditions are evaluated row by row
-        "pow(x, 2)",
         "x/(y-y)",  # division by zero
+        "b ? x/(y-y) : x",  # in a row that takes it
+        "x>3 & x/(y-2) > 1",  # on the right of & where the left holds
+        "pow(x, -1)",  # an error: PRISM's pow of ints is an int
+        "pow(x/(y+1), -1) + pow(0/1, -1)",  # a double: 1/0
+        "pow(x, 1/2)",
+        "mod(x, y-2)",  # mod by 0 in one row, by -1 in the other
+        "log(x, 2)",
+        "pow(x, 61)",  # beyond int64
     ],
 )
 def test_rational_arrays_leave_what_they_cannot_tell_to_fractions(text: str) -> None:

@@ -198,6 +198,19 @@ module m
   [] x=B+3 -> (x'=B) & (y'=max(y-1,-2));
 endmodule
 """,
+    "conditions, mod and pow": """mdp
+const int N = 30;
+module m
+  x : [0..N] init 0;
+  y : [0..N] init 0;
+  b : bool init false;
+  [e] x<N -> (mod(x+y,3)=0 ? 3/4 : 1/4+(x+y)/(4*N)):(x'=x+1)
+           + (mod(x+y,3)=0 ? 1/4 : 3/4-(x+y)/(4*N)):(y'=min(y+1,N));
+  [n] y<N -> (y<N/2 & x>y | b ? 9/10 : pow(1/2, 1+mod(x,3))):(y'=y+1)&(b'=!b)
+           + (y<N/2 & x>y | b ? 1/10 : 1-pow(1/2, 1+mod(x,3))):(x'=min(x+1,N));
+  [w] true -> (x>0 => y/x < 1/2 ? 1/3 : 2/3):(x'=max(x-1,0)) + (x>0 => y/x < 1/2 ? 2/3 : 1/3):true;
+endmodule
+""",
     "large denominators": """mdp
 const int N = 20;
 module m
@@ -242,7 +255,7 @@ def test_exact_state_dependent_probabilities_as_by_fractions(
 
 
 @pytest.mark.parametrize("layers", [False, True], ids=["at once", "layer by layer"])
-@pytest.mark.parametrize("what", ["rising odds", "large denominators"])
+@pytest.mark.parametrize("what", ["rising odds", "conditions, mod and pow", "large denominators"])
 def test_more_valuations_than_are_remembered_stay_exact(
     monkeypatch: pytest.MonkeyPatch, what: str, layers: bool
 ) -> None:
@@ -259,7 +272,7 @@ def test_more_valuations_than_are_remembered_stay_exact(
     assert reference.mdp.exact is not None
     monkeypatch.setattr(explore, "_EXACT_MEMO_LIMIT", 3)
     model = load_model(source)
-    if what == "rising odds":
+    if what != "large denominators":
         assert_same_model(model, reference)
     else:
         assert model.mdp.exact is None
@@ -268,9 +281,10 @@ def test_more_valuations_than_are_remembered_stay_exact(
         assert load_model(source).mdp.exact is None  # as before: doubles
 
 
-def test_exact_state_dependent_probabilities_against_storm(tmp_path: Path) -> None:
+@pytest.mark.parametrize("what", ["rising odds", "conditions, mod and pow"])
+def test_exact_state_dependent_probabilities_against_storm(tmp_path: Path, what: str) -> None:
     path = tmp_path / "odds.nm"
-    path.write_text(STATE_DEPENDENT["rising odds"])
+    path.write_text(STATE_DEPENDENT[what])
     assert_same_as_storm(load_model(read_source(path)), storm_build(path, {}))
 
 

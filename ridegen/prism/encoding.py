@@ -262,61 +262,192 @@ def merge_exact(
     return out_num, out_den
 
 
+class _Unknown(Exception):
+    """What :func:`rational_arrays` cannot tell; the caller evaluates row by row."""
+
+
+# An exact value over some rows: reduced numerators, positive denominators, and whether the
+# scalar evaluator's value is a Python int there (pow(2, -1) is an error, pow(2/1, -1) is 1/2).
+_Rational = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 def rational_arrays(
     expr: ast.Expr, column: Callable[[str], np.ndarray], n: int
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """An arithmetic expression's exact values over n rows, as reduced int64 fractions
-    (denominators positive), the integer variables' values read by column: what evaluating it
-    with Fractions row by row gives, at the cost of a few array operations per node. None
-    where it cannot tell here: an operation other than + - * / min max floor ceil, a double,
-    a Boolean, a division by zero or an intermediate value near int64's limits (the caller
-    evaluates row by row then)."""
-    values: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    for node in ex.postorder(expr):
-        kind = type(node)
-        if kind is ast.Literal:
-            value = node.value
-            if isinstance(value, (bool, float)):
-                return None
-            f = Fraction(value)
-            if abs(f.numerator) >= WORD_LIMIT or f.denominator >= WORD_LIMIT:
-                return None
-            result = (
-                np.full(n, f.numerator, dtype=np.int64),
-                np.full(n, f.denominator, dtype=np.int64),
-            )
-        elif kind is ast.Ident:
-            col = column(node.name)
-            if col.dtype == bool:
-                return None
-            result = (np.asarray(col, dtype=np.int64), np.ones(n, dtype=np.int64))
-        elif kind is ast.Paren:
-            result = values[id(node.inner)]
-        elif kind is ast.Unary and node.op == "-":
-            a, b = values[id(node.operand)]
-            result = (-a, b)
-        elif kind is ast.Binary and node.op in ("+", "-", "*", "/"):
-            found = _rational_step(node.op, values[id(node.left)], values[id(node.right)])
-            if found is None:
-                return None
-            result = found
-        elif kind is ast.Call and node.name in ("min", "max") and node.args:
-            result = values[id(node.args[0])]
-            for arg in node.args[1:]:
-                other = values[id(arg)]
-                if _too_large(result[0], other[1]) or _too_large(other[0], result[1]):
-                    return None
-                left, right = other[0] * result[1], result[0] * other[1]
-                take = left < right if node.name == "min" else left > right
-                result = (np.where(take, other[0], result[0]), np.where(take, other[1], result[1]))
-        elif kind is ast.Call and node.name in ("floor", "ceil") and len(node.args) == 1:
-            a, b = values[id(node.args[0])]
-            whole = a // b if node.name == "floor" else -(-a // b)
-            result = (whole, np.ones(n, dtype=np.int64))
-        else:
-            return None
-        values[id(node)] = result
-    return values[id(expr)]
+    (denominators positive), the variables' values read by column: what evaluating it with
+    Fractions row by row gives (:func:`ridegen.prism.expressions.evaluate`), at the cost of a
+    few array operations per node. Conditions (``? :``, comparisons, ``& | => <=> !``) are
+    exact comparisons of fractions, and, as in the scalar evaluator, a branch or the right of
+    ``& | =>`` is evaluated only in the rows that take it. None where it cannot tell here: a
+    double, ``log``, a division by zero, an error (``mod`` by 0, a negative exponent), or an
+    intermediate value near int64's limits (the caller evaluates row by row then)."""
+    try:
+        value = _exact(expr, column, np.arange(n))
+    except (_Unknown, RecursionError):
+        return None
+    if not isinstance(value, tuple):  # a Boolean
+        return None
+    return value[0], value[1]
+
+
+def _exact(
+    node: ast.Expr, column: Callable[[str], np.ndarray], rows: np.ndarray
+) -> _Rational | np.ndarray:
+    """The exact values of ``node`` at ``rows``: a :data:`_Rational`, or a Boolean array."""
+    kind = type(node)
+    m = len(rows)
+    if kind is ast.Paren:
+        return _exact(node.inner, column, rows)
+    if kind is ast.Literal:
+        value = node.value
+        if isinstance(value, bool):
+            return np.full(m, value)
+        if isinstance(value, float):
+            raise _Unknown
+        f = Fraction(value)
+        if abs(f.numerator) >= WORD_LIMIT or f.denominator >= WORD_LIMIT:
+            raise _Unknown
+        return (
+            np.full(m, f.numerator, dtype=np.int64),
+            np.full(m, f.denominator, dtype=np.int64),
+            np.full(m, isinstance(value, int)),
+        )
+    if kind is ast.Ident:
+        col = column(node.name)[rows]
+        if col.dtype == bool:
+            return col
+        return np.asarray(col, dtype=np.int64), np.ones(m, dtype=np.int64), np.ones(m, bool)
+    if kind is ast.Unary:
+        operand = _exact(node.operand, column, rows)
+        if node.op == "!":
+            return ~_boolean(operand)
+        a, b, integer = _number(operand)
+        return -a, b, integer
+    if kind is ast.Ite:
+        condition = _boolean(_exact(node.condition, column, rows))
+        then = _exact(node.then, column, rows[condition])
+        otherwise = _exact(node.otherwise, column, rows[~condition])
+        return _select(condition, then, otherwise)
+    if kind is ast.Binary:
+        return _exact_binary(node, column, rows)
+    if kind is ast.Call:
+        return _exact_call(node, [_number(_exact(a, column, rows)) for a in node.args])
+    raise _Unknown
+
+
+def _boolean(value: _Rational | np.ndarray) -> np.ndarray:
+    if isinstance(value, tuple):
+        raise _Unknown
+    return value
+
+
+def _number(value: _Rational | np.ndarray) -> _Rational:
+    if not isinstance(value, tuple):
+        raise _Unknown
+    return value
+
+
+def _select(
+    condition: np.ndarray, then: _Rational | np.ndarray, otherwise: _Rational | np.ndarray
+) -> _Rational | np.ndarray:
+    """Each row's value from ``then`` where the condition holds, from ``otherwise`` where not
+    (each given at those rows only)."""
+    if isinstance(then, tuple) != isinstance(otherwise, tuple):
+        raise _Unknown
+    if not isinstance(then, tuple):
+        assert not isinstance(otherwise, tuple)
+        out = np.empty(len(condition), dtype=bool)
+        out[condition], out[~condition] = then, otherwise
+        return out
+    assert isinstance(otherwise, tuple)
+    parts = []
+    for t, o in zip(then, otherwise, strict=True):
+        part = np.empty(len(condition), dtype=t.dtype)
+        part[condition], part[~condition] = t, o
+        parts.append(part)
+    return parts[0], parts[1], parts[2]
+
+
+def _exact_binary(
+    node: ast.Binary, column: Callable[[str], np.ndarray], rows: np.ndarray
+) -> _Rational | np.ndarray:
+    op = node.op
+    left = _exact(node.left, column, rows)
+    if op in ("&", "|", "=>"):  # left to right, the right only where the left leaves it open
+        a = _boolean(left)
+        open_ = ~a if op == "|" else a
+        result = a.copy() if op == "|" else ~a if op == "=>" else np.zeros(len(rows), bool)
+        result[open_] = _boolean(_exact(node.right, column, rows[open_]))
+        return result
+    right = _exact(node.right, column, rows)
+    if op == "<=>":
+        return _boolean(left) == _boolean(right)
+    if op in ("=", "!=") and not isinstance(left, tuple):
+        same = _boolean(left) == _boolean(right)
+        return same if op == "=" else ~same
+    (a, b, i), (c, d, j) = _number(left), _number(right)
+    if op in ("+", "-", "*", "/"):
+        found = _rational_step(op, (a, b), (c, d))
+        if found is None:
+            raise _Unknown
+        return found[0], found[1], i & j & (op != "/")
+    if _too_large(a, d) or _too_large(c, b):
+        raise _Unknown
+    x, y = a * d, c * b  # denominators are positive: the order of the fractions
+    compare = {"<": np.less, ">": np.greater, "<=": np.less_equal, ">=": np.greater_equal}
+    if op in compare:
+        return compare[op](x, y)
+    if op == "=":
+        return x == y
+    if op == "!=":
+        return x != y
+    raise _Unknown
+
+
+def _exact_call(node: ast.Call, args: list[_Rational]) -> _Rational:
+    name = node.name
+    if name in ("min", "max") and args:
+        num, den, integer = args[0]
+        for other in args[1:]:
+            if _too_large(num, other[1]) or _too_large(other[0], den):
+                raise _Unknown
+            left, right = other[0] * den, num * other[1]
+            take = left < right if name == "min" else left > right
+            num, den = np.where(take, other[0], num), np.where(take, other[1], den)
+            integer = integer & other[2]
+        return num, den, integer
+    if name in ("floor", "ceil") and len(args) == 1:
+        a, b, _ = args[0]
+        whole = a // b if name == "floor" else -(-a // b)
+        return whole, np.ones(len(a), dtype=np.int64), np.ones(len(a), dtype=bool)
+    if name == "mod" and len(args) == 2:  # of ints (the type checker sees to it)
+        (a, b, i), (c, d, j) = args
+        if np.any(b != 1) or np.any(d != 1) or np.any(c <= 0):
+            raise _Unknown
+        return np.mod(a, c), b, i & j
+    if name == "pow" and len(args) == 2:
+        return _exact_pow(*args)
+    raise _Unknown
+
+
+def _exact_pow(base: _Rational, exponent: _Rational) -> _Rational:
+    """pow(base, e) of a whole e, exact as the scalar evaluator's. Left to it: a negative
+    exponent of an int base (an error there) or of 0 (a double), a fractional exponent, and a
+    result near int64's limits."""
+    (a, b, i), (e, f, j) = base, exponent
+    negative = e < 0
+    if np.any(f != 1) or np.any(np.abs(e) > ex.MAX_EXACT_EXPONENT):
+        raise _Unknown
+    if np.any(negative & ((i & j) | (a == 0))):
+        raise _Unknown
+    size = np.log2(np.maximum(np.abs(a), b).astype(np.float64))
+    if np.any(np.abs(e) * size >= 60.0):
+        raise _Unknown
+    power = np.abs(e)
+    num = np.where(negative, np.sign(a) ** power * b**power, a**power)
+    den = np.where(negative, np.abs(a) ** power, b**power)
+    return num, den, i & j
 
 
 def _too_large(a: np.ndarray, b: np.ndarray) -> bool:

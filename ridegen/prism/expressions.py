@@ -34,7 +34,7 @@ FUNCTIONS = ("min", "max", "floor", "ceil", "pow", "mod", "log")
 _ARITY = {"min": (2, None), "max": (2, None), "floor": (1, 1), "ceil": (1, 1), "pow": (2, 2),
           "mod": (2, 2), "log": (2, 2)}  # fmt: skip
 _BIG = float(1 << 62)
-_MAX_EXACT_EXPONENT = 4096
+MAX_EXACT_EXPONENT = 4096
 
 
 # traversal ------------------------------------------------------------------------------------
@@ -480,14 +480,14 @@ def _call(node: ast.Call, args: list[Value]) -> Value | _Poison:
                 return _Poison(
                     "negative exponent in an integer pow()", node
                 )  # PRISM: use pow(2.0, -1) for a double
-            if exponent > _MAX_EXACT_EXPONENT and abs(base) > 1:
+            if exponent > MAX_EXACT_EXPONENT and abs(base) > 1:
                 return _Poison(f"pow({base}, {exponent}) is too large", node)
             return base**exponent
         if (
             not isinstance(base, float)
             and not isinstance(exponent, float)
             and Fraction(exponent).denominator == 1
-            and abs(exponent) <= _MAX_EXACT_EXPONENT
+            and abs(exponent) <= MAX_EXACT_EXPONENT
             and not (base == 0 and exponent < 0)
         ):
             return Fraction(base) ** int(exponent)
