@@ -55,6 +55,34 @@ def random_prism_model(rng: random.Random, labels: int = 0) -> str:
     return "\n".join(lines) + "\n"
 
 
+ODDS = [  # state-dependent probabilities strictly between 0 and 1, over g, v0 and f0
+    "(g=0 ? 1/3 : 2/3)",
+    "pow(1/2, 1+mod(v0+g, 3))",
+    "(v0+1)/(N+2)",
+    "(f0 | g>1 ? 1/4 : (g+1)/(N+3))",
+    "max(1/10, min(9/10, g/N))",
+    "(g>0 => v0/g < 1 ? 1/5 : 4/5)",  # v0/g only where g>0
+]
+
+
+def random_odds_model(rng: random.Random) -> str:
+    """:func:`random_prism_model` with the odds of its two-way branches depending on the
+    state (conditions, mod, pow, min, max and divisions), and one such command more."""
+    lines = []
+    added = False
+    for line in random_prism_model(rng).splitlines():
+        odds = rng.choice(ODDS)
+        if "0.25:" in line:
+            line = line.replace("0.25:", f"{odds}:").replace("0.75:", f"(1-{odds}):")
+        elif line.count("0.5:") == 2:
+            line = line.replace("0.5:", f"{odds}:", 1).replace("0.5:", f"(1-{odds}):")
+        if line == "endmodule" and not added:  # unsynchronised: it may update the global g
+            lines.append(f"  [] g<N -> {odds}:(g'=g+1) + (1-{odds}):true;")
+            added = True
+        lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
 def random_reward_model(rng: random.Random) -> str:
     """A generated model with a reward structure of state and action rewards (zeros too).
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from generators import random_prism_model
+from generators import random_odds_model, random_prism_model
 from test_prism_builder import (
     DEEP,
     QVBS,
@@ -279,6 +279,24 @@ def test_more_valuations_than_are_remembered_stay_exact(
     with monkeypatch.context() as patch:
         patch.setattr(explore, "rational_arrays", lambda expr, column, n: None)
         assert load_model(source).mdp.exact is None  # as before: doubles
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_random_state_dependent_odds_as_by_fractions(
+    monkeypatch: pytest.MonkeyPatch, seed: int
+) -> None:
+    """Odds by conditions, mod and pow in random models: by array arithmetic on fractions (in
+    batches past the memo's limit too), as by Fractions valuation by valuation."""
+    text = random_odds_model(random.Random(seed))
+    assert "?" in text or "pow" in text or "/" in text
+    source = SourceText(text, f"odds{seed}.nm")
+    with monkeypatch.context() as patch:
+        by_fractions(patch)
+        reference = load_model(source)
+    assert reference.mdp.exact is not None
+    assert_same_model(load_model(source), reference)
+    monkeypatch.setattr(explore, "_EXACT_MEMO_LIMIT", 3)
+    assert_same_model(load_model(source), reference)
 
 
 @pytest.mark.parametrize("what", ["rising odds", "conditions, mod and pow"])
