@@ -65,12 +65,12 @@ ODDS = [  # state-dependent probabilities strictly between 0 and 1, over g, v0 a
 ]
 
 
-def random_odds_model(rng: random.Random) -> str:
+def random_odds_model(rng: random.Random, labels: int = 0) -> str:
     """:func:`random_prism_model` with the odds of its two-way branches depending on the
     state (conditions, mod, pow, min, max and divisions), and one such command more."""
     lines = []
     added = False
-    for line in random_prism_model(rng).splitlines():
+    for line in random_prism_model(rng, labels).splitlines():
         odds = rng.choice(ODDS)
         if "0.25:" in line:
             line = line.replace("0.25:", f"{odds}:").replace("0.75:", f"(1-{odds}):")
