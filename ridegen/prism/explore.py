@@ -144,10 +144,11 @@ class _ChoiceSet:
 class _Window:
     """Which states :meth:`_Explorer._expand_window` expands beside a small frontier, as a
     sorted array of keys, and when. Where variables moved since the previous frontier, a tube
-    along their way: the box of the frontier's values (one more on each side of the moving
-    ones; a moving variable of at most :data:`SMALL_RANGE` values over the values frontiers
-    took, one more each side) shifted by the frontier's velocity once per layer ahead, as
-    many layers as fit; a counter seen going round its range (modulo 100) goes round it in the
+    along their way: the box of the frontier's values (one more on each side of the variables
+    moving at a velocity that is not whole; a moving variable of at most :data:`SMALL_RANGE`
+    values over the values frontiers took, one more each side, unless it goes round its range
+    at a steady velocity) shifted by the frontier's velocity once per layer ahead, as many
+    layers as fit; a counter seen going round its range (modulo 100) goes round it in the
     tube too. Counters moving together, or at different rates, lie on a line that a box of
     values holds only with the square of its length. Where nothing moved or there is
     no previous frontier, a box of the frontier's values widened both ways. From 2048 states,
