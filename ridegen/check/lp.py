@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from ridegen.check.iterate import Precision, Solution, policy_iteration
 from ridegen.check.policy import MaybeSystem, max_policy, min_policy
@@ -44,6 +43,8 @@ def constraints(system: MaybeSystem, maximize: bool) -> tuple[sp.csr_array, np.n
 
 def linear_program(system: MaybeSystem, maximize: bool) -> Solution:
     """Solve the LP with HiGHS, propose a policy from it, polish by policy iteration."""
+    from scipy.optimize import linprog  # here: importing it costs every check 0.1-0.2 s
+
     start = time.perf_counter()
     a_ub, b_ub = constraints(system, maximize)
     objective = np.full(system.n_states, 1.0 if maximize else -1.0)
