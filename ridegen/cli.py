@@ -226,6 +226,14 @@ def model_options(command: Callable[..., Any]) -> Callable[..., Any]:
     help="Policy table: auto lists every state of models up to 100 states and the states "
     "reachable under the policy otherwise (at most 200 rows; --json has all).",
 )
+@click.option(
+    "--terminal-states",
+    is_flag=True,
+    help="Explore no further than the states where the properties' outcome is settled "
+    "(P [ a U b ], P [ F b ]: b, or neither a nor b; R [ F b ]: b), made absorbing, as "
+    "Storm's builder does given properties: the values in the initial state are the same, "
+    "the model smaller. Other states' values and counts then differ from PRISM's.",
+)
 @click.pass_context
 def check(
     ctx: click.Context,
@@ -242,6 +250,7 @@ def check(
     strategy_file: str | None,
     dot_file: str | None,
     policy_mode: str,
+    terminal_states: bool,
 ) -> None:
     """Check the PCTL PROPERTIES (a file) or --prop texts on MODEL (a PRISM MDP)."""
     from ridegen.check.checker import Options
@@ -251,7 +260,7 @@ def check(
     ctx.exit(
         check_files(
             model, properties, prop_texts, constants, wanted, options, json_file,
-            strategy_file, policy_mode, max_states, dot_file,
+            strategy_file, policy_mode, max_states, dot_file, terminal_states,
         )
     )  # fmt: skip
 

@@ -364,6 +364,11 @@ def _text_lines(
 ) -> Iterator[str]:
     yield f"ridegen {__version__}"
     yield model_summary(model, model_name)
+    if model.terminal_states is not None:
+        yield (
+            f"Terminal states: {model.terminal_states}, where the properties' outcome is settled:"
+            " absorbing, not explored further (--terminal-states)"
+        )
     for warning in model.warnings:
         yield f"Warning: {warning}"
     for result in results:
@@ -570,6 +575,7 @@ def json_report(model: Model, model_name: str, results: list[PropertyResult]) ->
             "transitions": mdp.n_transitions,
             "initial_state": mdp.initial_state,
             "exact_probabilities": mdp.exact is not None,
+            "terminal_states": model.terminal_states,
             "state_names": names,
             "warnings": list(model.warnings),
         },

@@ -22,7 +22,9 @@ from ridegen.errors import RidegenError, SourceText
 from ridegen.files import check_writable, read_source, write_text_atomic
 from ridegen.mdp import MDP
 from ridegen.pctl import Property, parse_properties, property_constant_names
-from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, load_model
+from ridegen.pctl.properties import settled_states
+from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, ast, load_model
+from ridegen.prism.ast import Expr
 from ridegen.prism.explicit import is_explicit, load_explicit
 from ridegen.prism.parser import parse_properties_file
 
@@ -122,7 +124,9 @@ def property_sources(properties_file: str | None, prop_texts: Sequence[str]) -> 
 
 
 Origins = Mapping[str, ConstantOrigin]
-ModelLoader = Callable[[dict[str, str], Origins], Model]
+ModelLoader = Callable[[dict[str, str], Origins, Expr | None], Model]
+"""Builds the model for constant values, where each was given, and terminal states (see
+:func:`ridegen.pctl.properties.settled_states`; ignored by explicit models)."""
 
 
 def model_loader(model_file: str, max_states: int) -> ModelLoader:
@@ -132,7 +136,7 @@ def model_loader(model_file: str, max_states: int) -> ModelLoader:
     if is_explicit(model_file):
         loaded: list[Model] = []
 
-        def explicit(constants: dict[str, str], origins: Origins) -> Model:
+        def explicit(constants: dict[str, str], origins: Origins, terminal: Expr | None) -> Model:
             for name, text in constants.items():
                 origin = origins.get(name, COMMAND_LINE)
                 if origin.output is not None:
@@ -149,7 +153,9 @@ def model_loader(model_file: str, max_states: int) -> ModelLoader:
 
         return explicit
     source = read_source(model_file, "model file")
-    return lambda constants, origins: load_model(source, constants, max_states, origins=origins)
+    return lambda constants, origins, terminal: load_model(
+        source, constants, max_states, origins=origins, terminal=terminal
+    )
 
 
 def build_run(
@@ -157,16 +163,41 @@ def build_run(
     sources: list[SourceText],
     constants: dict[str, str],
     origins: Origins | None = None,
+    terminal_for: Sequence[str] | None = None,
 ) -> tuple[Model, list[Property]]:
     """Build the model and resolve the properties, giving each constant to who declares it;
-    origins say where values were given, if not on the command line."""
+    origins say where values were given, if not on the command line. With ``terminal_for``
+    (the --property selection, empty for all), the states where those properties' outcome is
+    settled are absorbing (``--terminal-states``)."""
     where = dict(origins or {})
     for_properties = {name for source in sources for name in property_constant_names(source)}
-    model = load({k: v for k, v in constants.items() if k not in for_properties}, where)
+    terminal = None
+    if terminal_for is not None:
+        decls = [d for source in sources for d in parse_properties_file(source).properties]
+        terminal = settled_states(_chosen_decls(decls, terminal_for))
+    model = load({k: v for k, v in constants.items() if k not in for_properties}, where, terminal)
     properties: list[Property] = []
     for source in sources:
         properties.extend(parse_properties(source, model, constants, where))
     return model, properties
+
+
+def _chosen_decls(decls: list[ast.PropertyDecl], wanted: Sequence[str]) -> list[ast.PropertyDecl]:
+    """The declarations :func:`select` will choose (none where it will refuse the choice)."""
+    if not wanted:
+        return decls
+    chosen: list[ast.PropertyDecl] = []
+    for given in wanted:
+        quoted = len(given) >= 2 and given[0] == given[-1] == '"'
+        key = given[1:-1] if quoted else given
+        if key.isdigit() and not quoted:
+            found = decls[int(key) - 1 : int(key)] if 1 <= int(key) <= len(decls) else []
+        else:
+            found = [d for d in decls if d.name == key]
+        if not found:
+            return []
+        chosen.extend(d for d in found if d not in chosen)
+    return chosen
 
 
 def select(properties: list[Property], wanted: Sequence[str]) -> list[Property]:
@@ -206,6 +237,7 @@ def check_files(
     policy_mode: str,
     max_states: int = DEFAULT_MAX_STATES,
     dot_file: str | None = None,
+    terminal_states: bool = False,
 ) -> int:
     """``ridegen check``: the exit code is 2 if some property could not be checked."""
     outputs = {"--json": json_file, "--export-strategy": strategy_file, "--dot": dot_file}
@@ -230,13 +262,21 @@ def check_files(
     policy_options = [o for o in ("--export-strategy", "--dot") if outputs[o] is not None]
     for values in combinations(experiment):
         try:
-            model, properties = build_run(load, sources, values)
+            terminal_for = list(wanted) if terminal_states else None
+            model, properties = build_run(load, sources, values, terminal_for=terminal_for)
         except RidegenError as error:
             if several:  # say which run of the experiment
                 shown = ", ".join(f"{k}={v}" for k, v in values.items())
                 error.message = f"{error.message} (in the run with {shown})"
             raise
         chosen = select(properties, wanted)
+        if terminal_states and model.terminal_states is None and not runs:
+            click.echo(
+                "--terminal-states: the whole model is built (only P [ a U b ], P [ F b ] and "
+                "R [ F b ] of plain state formulas over the model's own labels settle states, "
+                "and only in models of the PRISM language read by the general builder)",
+                err=True,
+            )
         for option in policy_options:
             _refuse_early(option, several, chosen)
         if several and not to_stdout:

@@ -491,3 +491,68 @@ class _Resolver:
 
 def _all_nodes(expr: Expr) -> list[Expr]:
     return ex.postorder(expr)
+
+
+def settled_states(decls: list[ast.PropertyDecl]) -> Expr | None:
+    """Where every one of these properties' outcome is settled by the state alone, so that
+    exploring past it changes no value elsewhere (Storm's builder's terminal states): for
+    ``P [ a U b ]`` and ``P [ F b ]`` (unbounded or bounded above) where b holds or neither a
+    nor b does, for ``R [ F b ]`` where b holds. None where some property is of another
+    kind, or its a or b is not a plain state formula (a nested P or R, "init", "deadlock").
+    """
+    settled: list[Expr] = []
+    for decl in decls:
+        found = _settled(ex.strip_parens(decl.value))
+        if found is None:
+            return None
+        settled.append(found)
+    if not settled:
+        return None
+    combined = settled[0]
+    for other in settled[1:]:
+        combined = ast.Binary("&", ast.Paren(combined), ast.Paren(other))
+    return combined
+
+
+def _settled(expr: Expr) -> Expr | None:
+    if isinstance(expr, ast.ProbabilityOp):
+        path = ex.strip_parens(expr.path)
+        if isinstance(path, ast.TemporalUnary) and path.op == "F":
+            left, right, bound = None, path.operand, path.bound
+        elif isinstance(path, ast.TemporalBinary) and path.op == "U":
+            left, right, bound = path.left, path.right, path.bound
+        else:
+            return None
+        if bound is not None and bound.op not in ("<=", "<"):
+            return None  # a lower bound: b before it settles nothing
+        if not all(_plain(e) for e in (left, right) if e is not None):
+            return None
+        b = ast.Paren(right)
+        if left is None:
+            return b
+        neither = ast.Binary("&", ast.Unary("!", ast.Paren(left)), ast.Unary("!", b))
+        return ast.Binary("|", b, ast.Paren(neither))
+    if isinstance(expr, ast.RewardOp):
+        path = expr.path
+        if not isinstance(path, ast.TemporalUnary) or path.op != "F" or path.bound is not None:
+            return None
+        return ast.Paren(path.operand) if _plain(path.operand) else None
+    return None
+
+
+def _plain(expr: Expr) -> bool:
+    """A state formula the model can evaluate: no P, R, temporal operator, "init" or
+    "deadlock" inside."""
+    for node in _all_nodes(expr):
+        if isinstance(
+            node,
+            ast.ProbabilityOp
+            | ast.RewardOp
+            | ast.TemporalUnary
+            | ast.TemporalBinary
+            | ast.Unsupported,
+        ):
+            return False
+        if isinstance(node, ast.LabelRef) and node.name in ("init", "deadlock"):
+            return False
+    return True

@@ -40,6 +40,7 @@ def load_model(
     ignore_unknown_constants: bool = False,
     fast_path: bool = True,
     origins: Mapping[str, ConstantOrigin] | None = None,
+    terminal: Expr | None = None,
 ) -> Model:
     """Parse and build a PRISM model (an MDP) from its text.
 
@@ -49,6 +50,9 @@ def load_model(
     ignore_unknown_constants, names the model does not declare are left for a properties file
     instead of being refused. The flat form ``ridegen export`` writes is read by
     :mod:`ridegen.prism.flat` unless fast_path is False; everything else by lark.
+    ``terminal`` (a state formula over the model's variables, constants, formulas and labels,
+    from :func:`ridegen.pctl.properties.settled_states`) makes the states where it holds
+    absorbing, not explored further (the flat reader builds the whole model).
     """
     if fast_path and not constants:
         flat = parse_flat(source)
@@ -64,6 +68,7 @@ def load_model(
             max_states,
             ignore_unknown_constants,
             dict(origins or {}),
+            terminal,
         ).build()
     except LocatedError as e:
         raise located(source, e) from None
@@ -246,7 +251,9 @@ class _Builder:
         max_states: int,
         ignore_unknown_constants: bool,
         origins: dict[str, ConstantOrigin],
+        terminal: Expr | None = None,
     ) -> None:
+        self.terminal = terminal
         self.source = source
         self.tree = tree
         self.given = constants
@@ -270,8 +277,9 @@ class _Builder:
 
     def build(self) -> Model:
         program = self.program()
-        mdp, rewards, negative = explore(program, self.max_states, self.warnings)
+        mdp, rewards, negative, terminal_states = explore(program, self.max_states, self.warnings)
         return Model(
+            terminal_states=terminal_states if program.terminal is not None else None,
             mdp=mdp,
             warnings=self.warnings,
             rewards=rewards,
@@ -306,7 +314,31 @@ class _Builder:
             alphabets=self.alphabets,
             labels=self.labels,
             reward_items=self.reward_items,
+            terminal=self._terminal(),
         )
+
+    def _terminal(self) -> Expr | None:
+        """The terminal states' formula over the variables; None (the whole model) where it
+        names what the model does not define (a properties file's constant or label)."""
+        if self.terminal is None:
+            return None
+
+        def label(node: Expr) -> Expr | None:
+            if isinstance(node, ast.LabelRef):
+                if node.name not in self.labels:
+                    raise LocatedError.at(node, f'"{node.name}" is not a label of the model')
+                return self.labels[node.name]
+            return None
+
+        try:
+            expr = ex.transform(
+                self.terminal, lambda node, kids: label(node) or ex.with_children(node, kids)
+            )
+            expanded = self._expand(expr)
+            assert expanded is not None
+            return self._model_expression(expanded, ex.BOOL, "the terminal states")
+        except LocatedError:
+            return None
 
     def _check_model_type(self) -> None:
         types = self.tree.types

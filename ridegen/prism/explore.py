@@ -716,16 +716,20 @@ class Program:
     alphabets: list[set[str]]
     labels: dict[str, Expr]
     reward_items: RewardItems
+    terminal: Expr | None = None
+    """States not explored past (each given a self-loop): where the properties' outcome is
+    settled (see :func:`ridegen.pctl.properties.settled_states`)."""
 
 
 def explore(
     program: Program, max_states: int, warnings: list[str]
-) -> tuple[MDP, Rewards, dict[str, LocatedError]]:
-    """The MDP of the reachable states, the reward arrays beside it, and per reward structure
-    with a negative reward the error to give if a property uses it (at the reward item)."""
+) -> tuple[MDP, Rewards, dict[str, LocatedError], int]:
+    """The MDP of the reachable states, the reward arrays beside it, per reward structure
+    with a negative reward the error to give if a property uses it (at the reward item), and
+    how many states are terminal (see :attr:`Program.terminal`)."""
     explorer = _Explorer(program, max_states, warnings)
     mdp, rewards = explorer.run()
-    return mdp, rewards, explorer.negative_rewards
+    return mdp, rewards, explorer.negative_rewards, explorer.terminal_states
 
 
 def reward_arrays(program: Program, mdp: MDP) -> tuple[Rewards, dict[str, LocatedError]]:
@@ -747,6 +751,8 @@ class _Explorer:
         self.synchs = program.synchs
         self.alphabets = program.alphabets
         self.labels = program.labels
+        self.terminal = program.terminal
+        self.terminal_states = 0  # how many states the terminal expression held in
         self.reward_items = program.reward_items
         self.max_states = max_states
         self.warnings = warnings
@@ -1562,7 +1568,13 @@ class _Explorer:
 
     def _expand_batch(self, values: np.ndarray) -> list[tuple[_ChoiceSet, int]]:
         """The choices in the states of values: unlabelled ones module by module, then each
-        action's, with the action's number (0 for none)."""
+        action's, with the action's number (0 for none). None in terminal states."""
+        kept: np.ndarray | None = None
+        if self.terminal is not None:
+            settled = self._label_array(self.terminal, self._columns(values), values)
+            if settled.any():
+                kept = np.flatnonzero(~settled)
+                values = values[kept]
         sets: list[_ChoiceSet] = []
         actions: list[int] = []
         for m in range(len(self.module_names)):
@@ -1588,6 +1600,9 @@ class _Explorer:
         if not self.exact:
             for s in sets:
                 s.num = s.den = None
+        if kept is not None:
+            for s in sets:
+                s.rows = kept[s.rows]
         # Action by action, each in row order; not merged and sorted by row here: the stable
         # sort by state in _assemble puts each state's choices in PRISM's order.
         return list(zip(sets, actions, strict=True))
@@ -1666,6 +1681,12 @@ class _Explorer:
             runs.append((heads, lengths))
         dead = np.flatnonzero(choices_of == 0)
         choices_of[dead] = 1  # deadlocks: a self-loop, as PRISM does by default
+        stuck = dead  # the deadlocks the model has, not terminal states
+        if self.terminal is not None and len(dead):
+            found = self.layout.decode(self.layout.words(keys[dead]))
+            settled = self._label_array(self.terminal, self._columns(found), found)
+            stuck = dead[~settled]
+            self.terminal_states = int(settled.sum())
         choice_start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(choices_of, out=choice_start[1:])
         del choices_of
@@ -1700,12 +1721,13 @@ class _Explorer:
             prob[at] = 1.0
             if num is not None and den is not None:
                 num[at] = den[at] = 1
-            first_dead = self.layout.decode(self.layout.words(keys[dead[:3]]))
+        if len(stuck):
+            first_dead = self.layout.decode(self.layout.words(keys[stuck[:3]]))
             shown = ", ".join(self._state_text(row) for row in first_dead)
-            more = ", ..." if len(dead) > 3 else ""
+            more = ", ..." if len(stuck) > 3 else ""
             self.warnings.append(
-                f"deadlocks in {len(dead)} state{'s' if len(dead) != 1 else ''} ({shown}{more}), "
-                "fixed with self-loops as PRISM does"
+                f"deadlocks in {len(stuck)} state{'s' if len(stuck) != 1 else ''} "
+                f"({shown}{more}), fixed with self-loops as PRISM does"
             )
         del index
         # Exact models: each float is its exact value rounded once (summing rounded products

@@ -46,6 +46,9 @@ class Model:
     variable_types: dict[str, str] = field(default_factory=dict)
     modules: tuple[str, ...] = ()
     synchs: tuple[str, ...] = ()
+    terminal_states: int | None = None
+    """Built with terminal states (``ridegen check --terminal-states``): how many states
+    were made absorbing where the properties' outcome is settled; None: the whole model."""
 
     @property
     def reward_names(self) -> list[str]:
