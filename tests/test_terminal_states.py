@@ -121,6 +121,23 @@ def test_labels_of_the_properties_file_build_the_whole_model(tmp_path: Path) -> 
     assert model.terminal_states == 2
 
 
+@pytest.mark.parametrize(
+    "target, terminal",
+    [("x/(x-2) > 1", None), ("pow(2, x) = 8", None), ("mod(x, 3) = 1", 2), ("max(x, 2) = 3", 2)],
+)
+def test_targets_that_may_fail_somewhere_build_the_whole_model(
+    tmp_path: Path, target: str, terminal: int | None
+) -> None:
+    """x/(x-2) divides by zero at x=2, where the search would not look if x=3 ended it: a
+    formula that may fail is left to the properties, which see it on the whole model."""
+    path = tmp_path / "m.nm"
+    path.write_text(MODEL)
+    load = model_loader(str(path), 10**7)
+    text = f"Pmax=? [ F {target} ]"
+    model, _ = build_run(load, [SourceText(text, "p")], {}, terminal_for=[])
+    assert model.terminal_states == terminal
+
+
 def test_terminal_states_are_not_deadlocks(tmp_path: Path) -> None:
     """x=4 with b false has no command: a deadlock still, reported; x=4 with b true is a
     target (absorbing), not one."""

@@ -74,6 +74,24 @@ def load_model(
         raise located(source, e) from None
 
 
+def _cannot_fail(node: Expr) -> bool:
+    """Whether evaluating this node can give no error in any state (no division, pow or log;
+    mod by a positive literal only): the terminal states' formula is evaluated in states the
+    properties never look at, where an error would be the builder's alone."""
+    if isinstance(node, ast.Binary):
+        return node.op != "/"
+    if isinstance(node, ast.Call):
+        if node.name == "mod":
+            divisor = ex.strip_parens(node.args[1])
+            return (
+                isinstance(divisor, ast.Literal)
+                and type(divisor.value) is int
+                and divisor.value > 0
+            )
+        return node.name in ("min", "max", "floor", "ceil")
+    return True
+
+
 def build_fast(source: SourceText, flat: FlatModel, max_states: int) -> Model | None:
     """The model of a parsed flat export, with the reward structures after it; None where
     the general path must read the text."""
@@ -336,9 +354,10 @@ class _Builder:
             )
             expanded = self._expand(expr)
             assert expanded is not None
-            return self._model_expression(expanded, ex.BOOL, "the terminal states")
+            folded = self._model_expression(expanded, ex.BOOL, "the terminal states")
         except LocatedError:
             return None
+        return folded if all(_cannot_fail(node) for node in ex.postorder(folded)) else None
 
     def _check_model_type(self) -> None:
         types = self.tree.types
