@@ -273,8 +273,10 @@ def check_files(
         if terminal_states and model.terminal_states is None and not runs:
             click.echo(
                 "--terminal-states: the whole model is built (only P [ a U b ], P [ F b ] and "
-                "R [ F b ] of plain state formulas over the model's own labels settle states, "
-                "and only in models of the PRISM language read by the general builder)",
+                "R [ F b ] of plain state formulas over the model's own labels, without a "
+                "division, pow or log, settle states, and only in models of the PRISM "
+                "language read by the general builder, not in the flat form of ridegen "
+                "export)",
                 err=True,
             )
         for option in policy_options:
