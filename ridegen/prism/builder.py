@@ -297,7 +297,6 @@ class _Builder:
         program = self.program()
         mdp, rewards, negative, terminal_states = explore(program, self.max_states, self.warnings)
         return Model(
-            terminal_states=terminal_states if program.terminal is not None else None,
             mdp=mdp,
             warnings=self.warnings,
             rewards=rewards,
@@ -310,6 +309,7 @@ class _Builder:
             variable_types={v.name: v.type for v in self.variables},
             modules=tuple(m.name for m in self.modules),
             synchs=tuple(self.synchs),
+            terminal_states=terminal_states if program.terminal is not None else None,
         )
 
     def program(self) -> Program:
@@ -337,7 +337,8 @@ class _Builder:
 
     def _terminal(self) -> Expr | None:
         """The terminal states' formula over the variables; None (the whole model) where it
-        names what the model does not define (a properties file's constant or label)."""
+        names what the model does not define (a properties file's constant or label) or could
+        fail in some state (see :func:`_cannot_fail`)."""
         if self.terminal is None:
             return None
 
