@@ -12,7 +12,7 @@ import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import click
 import numpy as np
@@ -184,27 +184,25 @@ def build_run(
 
 def _chosen_decls(decls: list[ast.PropertyDecl], wanted: Sequence[str]) -> list[ast.PropertyDecl]:
     """The declarations :func:`select` will choose (none where it will refuse the choice)."""
-    if not wanted:
-        return decls
-    chosen: list[ast.PropertyDecl] = []
-    for given in wanted:
-        quoted = len(given) >= 2 and given[0] == given[-1] == '"'
-        key = given[1:-1] if quoted else given
-        if key.isdigit() and not quoted:
-            found = decls[int(key) - 1 : int(key)] if 1 <= int(key) <= len(decls) else []
-        else:
-            found = [d for d in decls if d.name == key]
-        if not found:
-            return []
-        chosen.extend(d for d in found if d not in chosen)
-    return chosen
+    try:
+        return select(decls, wanted)
+    except RidegenError:
+        return []
 
 
-def select(properties: list[Property], wanted: Sequence[str]) -> list[Property]:
-    """PRISM's ``-prop``: properties by name or 1-based index."""
+class _Named(Protocol):
+    @property
+    def name(self) -> str | None: ...
+
+
+Named = TypeVar("Named", bound=_Named)
+
+
+def select(properties: list[Named], wanted: Sequence[str]) -> list[Named]:
+    """PRISM's ``-prop``: properties (or their declarations) by name or 1-based index."""
     if not wanted:
         return properties
-    chosen: list[Property] = []
+    chosen: list[Named] = []
     for given in wanted:
         quoted = len(given) >= 2 and given[0] == given[-1] == '"'
         key = given[1:-1] if quoted else given  # as the properties file writes it: "name"
