@@ -13,12 +13,13 @@ the ratios to Storm within one run, not the seconds across runs.
 Workloads: grid worlds written with arithmetic guards and updates (300^2 and 1000^2 states;
 odds1000 with probabilities that depend on the state, exact ones, oddsxy1000 on both
 coordinates: a million valuations, oddscond1000 chosen by conditions, with mod and pow), the
-QVBS models in ../shared/reference/qvbs (pacman at MAXSTEPS=20, consensus at K=8192, the
-others at their listed constants), counters moving together, at different rates and wrapping
-(10^5 states on a line through a product space of 10^10), and a deep counter whose product
-space is too large to expand whole, built until the state limit refuses it, alone, beside
-two wide variables, and after a small variable that changes beside it (Storm is not run on
-those).
+QVBS models in ../shared/reference/qvbs (pacman at MAXSTEPS=20, whole and as far as Pmin=?
+[F "Crash"] is undecided, as ridegen check --terminal-states and Storm given the property
+build it, consensus at K=8192, the others at their listed constants), counters moving
+together, at different rates and wrapping (10^5 states on a line through a product space of
+10^10), and a deep counter whose product space is too large to expand whole, built until the
+state limit refuses it, alone, beside two wide variables, and after a small variable that
+changes beside it (Storm is not run on those).
 """
 
 from __future__ import annotations
@@ -150,6 +151,7 @@ class Workload:
     text: str | None = None  # written to path first
     max_states: int | None = None  # built until the limit refuses it
     storm: bool = True
+    prop: str | None = None  # built as far as its outcome is undecided (--terminal-states)
 
 
 def workloads() -> list[Workload]:
@@ -160,6 +162,12 @@ def workloads() -> list[Workload]:
         Workload("oddsxy1000", "oddsxy1000.nm", text=ODDS_XY.format(n=999)),
         Workload("oddscond1000", "oddscond1000.nm", text=ODDS_COND.format(n=999)),
         Workload("pacman20", str(QVBS / "pacman/pacman.nm"), {"MAXSTEPS": "20"}),
+        Workload(
+            "pacman20-terminal",
+            str(QVBS / "pacman/pacman.nm"),
+            {"MAXSTEPS": "20"},
+            prop='Pmin=? [ F "Crash" ]',
+        ),
         Workload("consensus8192", str(QVBS / "consensus/consensus.2.prism"), {"K": "8192"}),
         Workload("consensus16", str(QVBS / "consensus/consensus.2.prism"), {"K": "16"}),
         Workload("csma2-2", str(QVBS / "csma/csma.2-2.prism")),
@@ -179,7 +187,9 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KB on Linux
 
 
-def _one(tool: str, path: str, constants: dict[str, str], max_states: int | None) -> dict:
+def _one(
+    tool: str, path: str, constants: dict[str, str], max_states: int | None, prop: str | None
+) -> dict:
     """Build once in this process; the numbers as JSON on standard output."""
     if tool == "storm":
         import stormpy
@@ -190,15 +200,23 @@ def _one(tool: str, path: str, constants: dict[str, str], max_states: int | None
             program, _ = stormpy.instantiate_constants(
                 program, {k: int(v) for k, v in constants.items()}
             )
-        model = stormpy.build_model(program)
+        if prop is None:
+            model = stormpy.build_model(program)
+        else:  # its terminal states
+            model = stormpy.build_model(program, stormpy.parse_properties(prop, program))
         seconds = time.perf_counter() - start
         return {"states": model.nr_states, "seconds": seconds, "mb": _peak_mb()}
-    from ridegen.errors import RidegenError
+    from ridegen.errors import RidegenError, SourceText
     from ridegen.files import read_source
+    from ridegen.pctl.properties import settled_states
     from ridegen.prism import load_model
+    from ridegen.prism.parser import parse_properties_file
 
-    options = {} if max_states is None else {"max_states": max_states}
+    options: dict = {} if max_states is None else {"max_states": max_states}
     start = time.perf_counter()
+    if prop is not None:
+        decls = parse_properties_file(SourceText(prop, "prop")).properties
+        options["terminal"] = settled_states(decls)
     try:
         states: int | str = load_model(read_source(Path(path)), constants, **options).mdp.n_states
     except RidegenError as e:
@@ -211,6 +229,8 @@ def _run(tool: str, w: Workload, path: str) -> dict:
     command = [sys.executable, __file__, "--one", tool, path, json.dumps(w.constants)]
     if w.max_states is not None:
         command += ["--max-states", str(w.max_states)]
+    if w.prop is not None:
+        command += ["--prop", w.prop]
     done = subprocess.run(command, capture_output=True, text=True, cwd=PROJECT)
     if done.returncode != 0:
         return {"states": "failed", "seconds": float("nan"), "mb": float("nan"), "err": done.stderr}
@@ -227,10 +247,11 @@ def main() -> None:
         "--one", nargs=3, metavar=("TOOL", "PATH", "CONSTANTS"), help=argparse.SUPPRESS
     )
     parser.add_argument("--max-states", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--prop", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         tool, path, constants = args.one
-        print(json.dumps(_one(tool, path, json.loads(constants), args.max_states)))
+        print(json.dumps(_one(tool, path, json.loads(constants), args.max_states, args.prop)))
         return
     chosen = workloads()
     if args.only:
