@@ -258,9 +258,9 @@ def check_files(
     experiment = parse_constants(constants)
     several = any(len(v) > 1 for v in experiment.values())
     policy_options = [o for o in ("--export-strategy", "--dot") if outputs[o] is not None]
+    terminal_for = list(wanted) if terminal_states else None
     for values in combinations(experiment):
         try:
-            terminal_for = list(wanted) if terminal_states else None
             model, properties = build_run(load, sources, values, terminal_for=terminal_for)
         except RidegenError as error:
             if several:  # say which run of the experiment

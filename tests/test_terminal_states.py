@@ -11,6 +11,7 @@ import pytest
 import stormpy
 from click.testing import CliRunner
 from generators import random_prism_model, random_reward_model
+from references import QVBS
 from test_differential import random_properties
 
 from ridegen.check.checker import Options, check_properties
@@ -20,7 +21,7 @@ from ridegen.pctl.properties import settled_states
 from ridegen.prism.parser import parse_properties_file
 from ridegen.run import build_run, model_loader
 
-PACMAN = Path(__file__).resolve().parents[2] / "shared" / "reference" / "qvbs" / "pacman"
+PACMAN = QVBS / "pacman"
 
 
 def both(path: Path, prop: str, constants: dict[str, str] | None = None):

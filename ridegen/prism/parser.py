@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import pickle
 import re
+import weakref
 from fractions import Fraction
 from functools import cache
 from importlib import resources
@@ -667,9 +668,19 @@ def parse_model(source: SourceText) -> ast.ModelFile:
     return _parse(source, "model")
 
 
+_properties_trees: weakref.WeakKeyDictionary[SourceText, ast.PropertiesFile] = (
+    weakref.WeakKeyDictionary()
+)
+
+
 def parse_properties_file(source: SourceText) -> ast.PropertiesFile:
-    """Parse a properties file (``.pctl``/``.props``) or a ``--prop`` text."""
-    return _parse(source, "properties")
+    """Parse a properties file (``.pctl``/``.props``) or a ``--prop`` text, once per source:
+    a check reads it for its constants, for the states it settles and for its properties, in
+    each run of an experiment."""
+    tree = _properties_trees.get(source)
+    if tree is None:
+        tree = _properties_trees[source] = _parse(source, "properties")
+    return tree
 
 
 def parse_expression(source: SourceText) -> ast.Expr:
