@@ -169,8 +169,8 @@ class _Window:
         # the variables seen moving: one toggling may look still after an even number of layers
         self.moved = np.zeros(len(layout.radix), dtype=bool)
         self.taken = (self.end - 1, self.first)  # the lowest and highest values frontiers had
-        self.velocity: np.ndarray | None = None  # per layer, as last measured
-        self.velocities: tuple[np.ndarray, np.ndarray] | None = None  # of the spans' ends
+        # per layer, of the spans' ends, as last measured
+        self.velocities: tuple[np.ndarray, np.ndarray] | None = None
         self.measured = np.ones(len(layout.radix))  # the layers the velocities have held
         self.wraps = np.zeros(len(layout.radix), dtype=bool)  # seen moving round its range
         # small variables going round their range at one velocity, measured twice: shifted,
@@ -197,28 +197,26 @@ class _Window:
         if seen is None or not self.moved.any():
             return self._box(low, high)
         moved_low, moved_high = low - seen[0], high - seen[1]
-        if self.velocity is not None:
+        last = None if self.velocities is None else (self.velocities[0] + self.velocities[1]) / 2
+        if last is not None:
             # the move modulo the range nearest the last velocity: a counter that wraps
             radix = self.end - self.first
-            turns = np.rint((self.velocity * layers - moved_low) / radix).astype(np.int64)
+            turns = np.rint((last * layers - moved_low) / radix).astype(np.int64)
             turns[~self.moved] = 0
             moved_low, moved_high = moved_low + turns * radix, moved_high + turns * radix
             self.wraps |= turns != 0
         v_low, v_high = moved_low / layers, moved_high / layers
-        velocity = (v_low + v_high) / 2
-        if self.velocity is not None:
+        if self.velocities is None:
+            self.measured = np.full(len(low), float(layers))
+        else:
             self.steady = (
                 self.wraps
                 & (high - low + 1 < self.end - self.first)  # over all its values it only stays
                 & (v_low == v_high)
-                & (np.abs(velocity - self.velocity) <= 1.0 / layers)
+                & (np.abs((v_low + v_high) / 2 - last) <= 1.0 / layers)
             )
-        self.velocity = velocity
-        if self.velocities is not None:
             held = (v_low == self.velocities[0]) & (v_high == self.velocities[1])
             self.measured = np.where(held, self.measured + layers, layers)
-        else:
-            self.measured = np.full(len(low), float(layers))
         self.velocities = (v_low, v_high)
         return self._tube(low, high, v_low, v_high, 1.0 / self.measured)
 
