@@ -392,9 +392,7 @@ def _exact_binary(
         if found is None:
             raise _Unknown
         return found[0], found[1], i & j & (op != "/")
-    if _too_large(a, d) or _too_large(c, b):
-        raise _Unknown
-    x, y = a * d, c * b  # denominators are positive: the order of the fractions
+    x, y = _cross((a, b), (c, d))
     compare = {"<": np.less, ">": np.greater, "<=": np.less_equal, ">=": np.greater_equal}
     if op in compare:
         return compare[op](x, y)
@@ -405,14 +403,23 @@ def _exact_binary(
     raise _Unknown
 
 
+def _cross(
+    x: tuple[np.ndarray, np.ndarray], y: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """a d and c b for x = a/b and y = c/d: in the order of the fractions (denominators are
+    positive)."""
+    (a, b), (c, d) = x, y
+    if _too_large(a, d) or _too_large(c, b):
+        raise _Unknown
+    return a * d, c * b
+
+
 def _exact_call(node: ast.Call, args: list[_Rational]) -> _Rational:
     name = node.name
     if name in ("min", "max") and args:
         num, den, integer = args[0]
         for other in args[1:]:
-            if _too_large(num, other[1]) or _too_large(other[0], den):
-                raise _Unknown
-            left, right = other[0] * den, num * other[1]
+            right, left = _cross((num, den), (other[0], other[1]))
             take = left < right if name == "min" else left > right
             num, den = np.where(take, other[0], num), np.where(take, other[1], den)
             integer = integer & other[2]
