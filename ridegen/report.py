@@ -22,7 +22,7 @@ from ridegen.check.graph import backward_reachable, concatenated_ranges
 from ridegen.files import comment_text
 from ridegen.mdp import MDP
 from ridegen.numbers import decimal_text
-from ridegen.pctl import Cumulative, Instantaneous, Until
+from ridegen.pctl import Cumulative, Instantaneous, Next, Until
 from ridegen.prism import Model
 
 POLICY_ROWS_ALL = 100
@@ -124,12 +124,12 @@ def policy_rows(result: PropertyResult, states: np.ndarray) -> list[PolicyRow]:
     prop = result.prop
     assert prop.model is not None and result.values is not None
     mdp = prop.model.mdp
-    right = prop.right_states
+    decided = prop.decided_states()
     names = mdp.state_names_of(states)
     actions = _policy_actions(result, states)
     rows = []
     for state, name, action in zip(states.tolist(), names, actions, strict=True):
-        note = "" if action is not None else _why_no_choice(result, state, right)
+        note = "" if action is not None else _why_no_choice(result, state, decided)
         rows.append(PolicyRow(state, name, action, float(result.values[state]), note))
     return rows
 
@@ -158,12 +158,15 @@ def _chosen_choices(result: PropertyResult) -> np.ndarray | None:
     return None
 
 
-def _why_no_choice(result: PropertyResult, state: int, right: np.ndarray | None) -> str:
-    if right is not None and right[state]:
-        return "target reached"
-    left = result.prop.left_states
-    if left is not None and not left[state]:
-        return "path formula already false"
+def _why_no_choice(
+    result: PropertyResult, state: int, decided: tuple[np.ndarray, np.ndarray] | None
+) -> str:
+    if decided is not None:
+        holds, fails = decided
+        if holds[state]:
+            return "path formula already true" if result.prop.negated else "target reached"
+        if fails[state]:
+            return "path formula already false"
     if result.values is not None and result.values[state] == 0:
         return "value 0 under every policy"
     if result.values is not None and result.values[state] == 1:
@@ -178,10 +181,10 @@ def route(result: PropertyResult) -> tuple[list[int], float] | None:
     stopping at its first target and passing only states where the policy chooses; following
     each step's likeliest successor instead can miss it, or loop and find none.
     """
-    prop = result.prop
-    if result.policy is None or prop.right_states is None:
+    decided = result.prop.decided_states()
+    if result.policy is None or decided is None:
         return None
-    return _likeliest_path(result, prop.right_states)
+    return _likeliest_path(result, decided[0])
 
 
 def failure_route(result: PropertyResult) -> tuple[list[int], float] | None:
@@ -196,6 +199,8 @@ def failure_route(result: PropertyResult) -> tuple[list[int], float] | None:
     if policy is None or prop.kind != "bound" or prop.direction != "min":
         return None
     assert prop.left_states is not None and prop.right_states is not None
+    if prop.negated:  # every run failing it meets a state where the until holds
+        return _likeliest_path(result, prop.right_states)
     mdp = prop.model.mdp  # type: ignore[union-attr]
     chosen = np.zeros(mdp.n_choices, dtype=bool)
     chosen[policy[policy >= 0]] = True
@@ -335,8 +340,14 @@ def _quantity(result: PropertyResult) -> str:
         return f"expected cumulative reward within {path.step_bound} steps"
     if isinstance(path, Instantaneous):
         return f"expected instantaneous reward at step {path.step}"
+    if isinstance(path, Until) and path.low:
+        if path.step_bound is None:
+            return f"probability from step {path.low} on"
+        return f"probability between steps {path.low} and {path.step_bound}"
     if isinstance(path, Until) and path.step_bound is not None:
         return f"probability within {path.step_bound} steps"
+    if isinstance(path, Next):
+        return "probability that the next state satisfies it"
     return "expected reward" if result.prop.kind == "reward" else "probability"
 
 
@@ -680,10 +691,12 @@ def json_number(value: float | None) -> float | str | None:
 def precomputation(result: PropertyResult) -> dict[str, int]:
     """The sizes PRISM logs: yes/no/maybe for probabilities, target/inf/maybe for rewards; and
     for rewards "zero", the maybe states the graph alone shows to be worth 0, where there are
-    any (PRISM solves them with the rest)."""
+    any (PRISM solves them with the rest). For G, W and R, yes and no are the path formula's
+    (the no and yes of the until it negates)."""
     if result.reach is not None:
         reach = result.reach
-        return {"yes": int(reach.yes.sum()), "no": int(reach.no.sum()),
+        yes, no = (reach.no, reach.yes) if result.prop.negated else (reach.yes, reach.no)
+        return {"yes": int(yes.sum()), "no": int(no.sum()),
                 "maybe": int(reach.maybe.sum())}  # fmt: skip
     assert result.reward is not None
     reward = result.reward
@@ -790,7 +803,7 @@ def policy_dot(result: PropertyResult, model_name: str) -> PolicyPicture:
         )
     on_route = set(itertools.pairwise(drawn.route)) if drawn.route is not None else set()
     shown = set(drawn.states)
-    right = prop.right_states
+    decided = prop.decided_states()
     title = [prop.full_text]
     found_witness = witness(result)
     if found_witness is not None:
@@ -818,9 +831,9 @@ def policy_dot(result: PropertyResult, model_name: str) -> PolicyPicture:
     for state in drawn.states:
         label = f"{mdp.state_name(state)}\n{_dot_value(result, state)}"
         style = ""
-        if right is not None and right[state]:
+        if decided is not None and decided[0][state]:
             style = ', peripheries=2, style=filled, fillcolor="#d9f0d3"'
-        elif policy[state] < 0 and _why_no_choice(result, state, right) in (
+        elif policy[state] < 0 and _why_no_choice(result, state, decided) in (
             "path formula already false",
             "value 0 under every policy",
         ):

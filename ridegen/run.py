@@ -707,7 +707,7 @@ def diff_strategy(
         differing.append(state)
         if len(matching) > 1:
             ambiguous += 1
-        policy[state] = _best_choice(mdp, matching, solved.values, rewards, prop.direction == "max")
+        policy[state] = _best_choice(mdp, matching, solved.values, rewards, solved.maximize)
     assert prop.right_states is not None
     infinite = np.zeros(mdp.n_states, dtype=bool)
     if result.reward is not None:
@@ -728,6 +728,10 @@ def diff_strategy(
         tolerance = max(solved.precision.bound or 0.0, 1e-9)
     worst = float(deviation.max(initial=0.0))
     agree = worst <= tolerance
+    optimum = result.values
+    assert optimum is not None
+    if prop.negated:  # G, W, R: the until's values were compared, the property's are shown
+        theirs = 1.0 - theirs
     lines = [
         "",
         f"Strategy {strategy_file} for {prop.full_text}: {len(output.strategy)} states listed, "
@@ -754,7 +758,7 @@ def diff_strategy(
         lines.append(
             f"  {mdp.state_name(state)}: PRISM {mdp.action_of(int(policy[state]))}, ridegen "
             f"{mdp.action_of(ours) if ours >= 0 else '-'}; value under PRISM's "
-            f"{float(theirs[state])!r}, optimum {float(solved.values[state])!r}"
+            f"{float(theirs[state])!r}, optimum {float(optimum[state])!r}"
         )
     verdict = "agree" if agree else "DIFFER"
     lines.append(
@@ -774,7 +778,7 @@ def diff_strategy(
                 "prism": mdp.action_of(int(policy[s])),
                 "ridegen": mdp.action_of(int(solved.policy[s])) if solved.policy[s] >= 0 else None,
                 "value_prism_strategy": json_number(theirs[s]),
-                "optimum": json_number(solved.values[s]),
+                "optimum": json_number(optimum[s]),
             }
             for s in differing
         ],

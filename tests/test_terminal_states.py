@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from generators import random_prism_model, random_reward_model
 from references import QVBS
 from test_differential import random_properties
+from test_temporal import ATOMS
 
 from ridegen.check.checker import Options, check_properties
 from ridegen.cli import cli
@@ -41,12 +42,21 @@ def initial_value(model, result) -> float:
     return float(result.values[model.mdp.initial_state])
 
 
+def negated_properties(rng: random.Random) -> list[str]:
+    """G, W and R, which settle where the until they negate does."""
+    a, b = rng.sample(ATOMS, 2)
+    return [
+        f"Pmax=? [ G {a} ]", f"Pmin=? [ G<=3 {a} ]", f"Pmin=? [ {a} W {b} ]",
+        f"Pmax=? [ {a} R {b} ]",
+    ]  # fmt: skip
+
+
 @pytest.mark.parametrize("seed", range(40))
 def test_random_models_keep_their_initial_values(tmp_path: Path, seed: int) -> None:
     rng = random.Random(7000 + seed)
     path = tmp_path / f"m{seed}.nm"
     path.write_text(random_prism_model(rng, labels=2))
-    for prop in random_properties(rng):
+    for prop in random_properties(rng) + negated_properties(rng):
         (whole, full), (cut, reduced) = both(path, prop)
         assert cut.mdp.n_states <= whole.mdp.n_states
         assert cut.terminal_states is not None and whole.terminal_states is None
@@ -98,7 +108,8 @@ label "four" = x=4;
         'Pmax=? [ F "init" ]',
         'Pmax=? [ F (P>0.5 [ F "four" ]) ]',
         'Pmax=? [ F>=2 "four" ]',
-        'Pmax=? [ "four" W x=2 ]',
+        'Pmax=? [ G>=2 "four" ]',
+        'Pmax=? [ F[1,3] "four" ]',
         'R{"r"}max=? [ C<=3 ]',
         '1 - Pmax=? [ F "four" ]',
     ],

@@ -1,10 +1,13 @@
-"""Step-bounded properties by backward induction: P[ phi U<=k psi ], R[ C<=k ], R[ I=k ].
+"""Step-bounded properties by backward induction: P[ phi U<=k psi ], P[ X psi ], R[ C<=k ],
+R[ I=k ].
 
-All three are one recursion over the steps left: ``x_0`` is given (psi's indicator; no reward;
+All are one recursion over the steps left: ``x_0`` is given (psi's indicator; no reward;
 the state rewards), and ``x_{i+1} = opt_a (c_a + P_a x_i)`` at the states that step (phi and
-not psi; everywhere), while the others keep ``x_0``; ``c_a`` is the choice's reward (0 for
-probabilities). The optimal policy depends on the steps left, so the result gives the first
-choice, with all k steps to go. A step that leaves the values unchanged has reached a fixed
+not psi; everywhere; for X, one step everywhere), while the others keep ``x_0``; ``c_a`` is
+the choice's reward (0 for probabilities). A lower step bound k1 (``U[k1,k2]``, ``U>=k1``)
+starts from the until after it and takes k1 steps through phi, where the others are 0. The
+optimal policy depends on the steps left, so the result gives the first choice, with all k
+steps to go. A step that leaves the values unchanged has reached a fixed
 point, which every further step repeats: a bound of 10^9 steps stops there.
 
 Where the model's probabilities are exact (and rewards short decimals), small models get exact
@@ -29,6 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from fractions import Fraction
+from typing import Protocol
 
 import numpy as np
 
@@ -68,7 +72,9 @@ class BoundedResult:
 class Induction:
     """The recursion of the module docstring: ``start`` is x_0, ``constants`` c per choice,
     ``stepping`` the states that step; ``start_error`` and ``constant_error`` how far the
-    doubles of x_0 and c may lie from the model's numbers, relative to them."""
+    doubles of x_0 and c may lie from the model's numbers, relative to them, and
+    ``start_bound`` how far x_0 may lie from its exact value (it was computed). ``resting``:
+    the values of the states that do not step after the first step (default: x_0's)."""
 
     mdp: MDP
     start: np.ndarray
@@ -78,6 +84,8 @@ class Induction:
     maximize: bool
     start_error: float = 0.0
     constant_error: float = 0.0
+    start_bound: float = 0.0
+    resting: np.ndarray | None = None
 
 
 def bounded_until(
@@ -96,6 +104,64 @@ def bounded_until(
     induction = Induction(
         mdp, psi.astype(np.float64), np.zeros(mdp.n_choices), phi & ~psi, int(steps), maximize
     )
+    exact_start = [Fraction(int(v)) for v in psi.tolist()]
+    return _solve(induction, exact, exact_start, [Fraction(0)] * mdp.n_choices)
+
+
+class Solved(Protocol):
+    """What :func:`delayed_until` takes from the until after the lower bound (a bounded or a
+    reachability result)."""
+
+    values: np.ndarray
+    exact_values: list[Fraction] | None
+    precision: Precision
+    stats: dict
+
+
+def delayed_until(
+    mdp: MDP,
+    phi: np.ndarray,
+    low: int,
+    later: Solved,
+    maximize: bool,
+    exact: bool | None = None,
+) -> BoundedResult:
+    """P{max,min}=? [ phi U[low,high] psi ] (or ``U>=low``) from ``later``, the values of
+    ``phi U<=high-low psi`` (or of the unbounded until): psi counts only from step low on, so
+    the first low steps stay in phi (elsewhere the value is 0) and then the until starts."""
+    _check_steps(low)
+    phi, _ = check_sets(mdp, phi, phi)
+    claimed = later.precision
+    induction = Induction(
+        mdp, later.values, np.zeros(mdp.n_choices), phi, int(low), maximize,
+        start_error=ROUNDING, resting=np.zeros(mdp.n_states),
+        start_bound=claimed.bound if claimed.bound is not None else math.inf,
+    )  # fmt: skip
+    if later.exact_values is None:
+        result = floating_induction(induction)
+        reason = later.stats.get("exact_skipped")
+        if reason is not None:
+            result.stats["exact_skipped"] = reason
+    else:
+        result = _solve(induction, exact, list(later.exact_values), [Fraction(0)] * mdp.n_choices)
+    if result.precision.kind != "exact":
+        kind = claimed.kind if claimed.kind in ("estimated", "policy", "none") else "sound"
+        result.precision = Precision(
+            kind, result.precision.bound, f"{result.precision}; after them: {claimed}"
+        )
+    result.stats["low"] = low
+    return result
+
+
+def next_step(
+    mdp: MDP, psi: np.ndarray, maximize: bool, exact: bool | None = None
+) -> BoundedResult:
+    """P{max,min}=? [ X psi ]: one step of the recursion from psi's indicator, taken in every
+    state (psi states too: X looks past them)."""
+    _, psi = check_sets(mdp, np.ones(mdp.n_states, dtype=bool), psi)
+    everywhere = np.ones(mdp.n_states, dtype=bool)
+    induction = Induction(mdp, psi.astype(np.float64), np.zeros(mdp.n_choices), everywhere, 1,
+                          maximize)  # fmt: skip
     exact_start = [Fraction(int(v)) for v in psi.tolist()]
     return _solve(induction, exact, exact_start, [Fraction(0)] * mdp.n_choices)
 
@@ -195,7 +261,8 @@ def floating_induction(induction: Induction) -> BoundedResult:
     stepping_choice = stepping[mdp.choice_state]
     kept = _kept_mass(mdp, stepping, stepping_choice, data.matrix)
     x = induction.start.copy()
-    error = induction.start_error * float(np.max(np.abs(x), initial=0.0))
+    resting = induction.start if induction.resting is None else induction.resting
+    error = induction.start_error * float(np.max(np.abs(x), initial=0.0)) + induction.start_bound
     first = np.full(mdp.n_states, -1, dtype=np.int64)
     fixed_after: int | None = None
     progress = exact_solver.Progress(True, "backward induction in floating point")
@@ -203,7 +270,7 @@ def floating_induction(induction: Induction) -> BoundedResult:
         progress.report(f"step {step + 1} of {steps}")
         q = constants + mdp.matrix @ x
         best = choices_of_states.reduce(reduce, q)
-        following = np.where(stepping, best, induction.start)
+        following = np.where(stepping, best, resting)
         rounding = relative[stepping_choice] * q[stepping_choice]
         step_error = float(np.max(rounding, initial=0.0)) * (1 + 8 * ROUNDING)
         last = step == steps - 1 or np.array_equal(following, x)
@@ -216,7 +283,7 @@ def floating_induction(induction: Induction) -> BoundedResult:
                 fixed_after = step
             break
         error = kept * error + step_error
-    statement = f"{steps} steps in floating point{_fixed(fixed_after)}"
+    statement = f"{_count(steps)} in floating point{_fixed(fixed_after)}"
     statement += (
         f"; error <= {error:.1e} (each step's rounding and the doubles' distance from the "
         "model's numbers, added up over the steps)"
@@ -272,6 +339,9 @@ def exact_induction(
     numerators = np.array([v.numerator * (unit // v.denominator) for v in start], dtype=object)
     gamma = np.array([v.numerator * (unit // v.denominator) for v in constants], dtype=object)
     fixed = numerators.copy()  # the states that do not step keep x_0: N_0 L^i
+    if induction.resting is not None:
+        assert not induction.resting.any(), "exact resting values other than 0"
+        fixed[:] = 0
     reduce = np.maximum if induction.maximize else np.minimum
     choices_of_states = GroupReduction(mdp.choice_start)
     targets = mdp.transition_target
@@ -298,11 +368,15 @@ def exact_induction(
                 fixed_after = step
             break
     values = [Fraction(int(v), unit * power) for v in n.tolist()]
-    statement = f"exact: rational arithmetic over {steps} steps"
+    statement = f"exact: rational arithmetic over {_count(steps)}"
     precision = Precision("exact", 0.0, statement + _fixed(fixed_after))
     floats = np.array([float(v) for v in values])
     stats = {"steps": steps, "fixed_after": fixed_after}
     return BoundedResult(floats, first, steps, precision, values, stats=stats)
+
+
+def _count(steps: int) -> str:
+    return "1 step" if steps == 1 else f"{steps} steps"
 
 
 def _fixed(fixed_after: int | None) -> str:

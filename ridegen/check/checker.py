@@ -1,7 +1,9 @@
 """Property -> algorithm: answer each PCTL property of a model.
 
 ``P{max,min}=? [ a U b ]`` and ``[ F b ]`` go to :func:`ridegen.check.reach.until` (the
-paper's Sec. III-C), step-bounded ones to :mod:`ridegen.check.bounded`. A bound ``P~p`` is
+paper's Sec. III-C), step-bounded ones and ``X`` to :mod:`ridegen.check.bounded`. ``G``, ``W``
+and ``R`` are negated untils (see :class:`ridegen.pctl.Until`): 1 minus the until's values under
+the opposite optimum, whose policy attains them. A bound ``P~p`` is
 decided by the optimum that matters on an MDP (it must hold for every policy): ``P>=p`` and
 ``P>p`` by the minimum, ``P<=p`` and ``P<p`` by the maximum.
 """
@@ -20,14 +22,16 @@ from ridegen.check.bounded import (
     BoundedResult,
     bounded_until,
     cumulative_reward,
+    delayed_until,
     instantaneous_reward,
+    next_step,
 )
 from ridegen.check.iterate import Precision
 from ridegen.check.reach import ReachabilityResult, until
 from ridegen.check.rewards import RewardResult, reachability_reward, refuse_negative
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
-from ridegen.pctl import Cumulative, Instantaneous, Property, Until
+from ridegen.pctl import Cumulative, Instantaneous, Next, Property, Until
 
 COMPARE: dict[str, Callable[[object, object], bool]] = {
     ">=": operator.ge,
@@ -126,15 +130,25 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
         _decide_bound(prop, outcome)
         return
     path = prop.path
+    maximize = prop.direction == "max"
+    if isinstance(path, Next):
+        assert prop.right_states is not None
+        outcome.bounded = next_step(mdp, prop.right_states, maximize, options.exact)
+        _take_bounded(outcome, "next: only the choice made now counts; it is reported")
+        _decide_bound(prop, outcome)
+        return
     if not isinstance(path, Until):
         raise RidegenError(f"the path formula of {prop.text} is not supported")
     assert prop.left_states is not None and prop.right_states is not None
-    maximize = prop.direction == "max"
-    if path.step_bound is not None:
+    if path.negated:
+        maximize = not maximize
+    if path.low:
+        _solve_delayed(mdp, prop, path, maximize, options, outcome)
+    elif path.step_bound is not None:
         outcome.bounded = bounded_until(
             mdp, prop.left_states, prop.right_states, path.step_bound, maximize, options.exact
         )
-        _take_bounded(outcome, path.step_bound)
+        _take_bounded(outcome, _first_choice(path.step_bound))
     else:
         outcome.reach = until(
             mdp,
@@ -148,7 +162,46 @@ def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) 
         outcome.values = outcome.reach.values
         outcome.exact_values = outcome.reach.exact_values
         _note_exact_values(outcome.reach.stats, outcome)
+    if path.negated:
+        _complement(outcome, "max" if maximize else "min", path.text)
     _decide_bound(prop, outcome)
+
+
+def _solve_delayed(
+    mdp: MDP,
+    prop: Property,
+    path: Until,
+    maximize: bool,
+    options: Options,
+    outcome: PropertyResult,
+) -> None:
+    """``U[k1,k2]`` and ``U>=k``: the until after the lower bound, then the steps before it."""
+    assert prop.left_states is not None and prop.right_states is not None
+    later: BoundedResult | ReachabilityResult
+    if path.step_bound is None:
+        later = until(mdp, prop.left_states, prop.right_states, maximize, method=options.method,
+                      epsilon=options.epsilon, exact=options.exact)  # fmt: skip
+    else:
+        later = bounded_until(mdp, prop.left_states, prop.right_states,
+                              path.step_bound - path.low, maximize, options.exact)  # fmt: skip
+    outcome.bounded = delayed_until(mdp, prop.left_states, path.low, later, maximize,
+                                    options.exact)  # fmt: skip
+    steps = "1 step" if path.low == 1 else f"{path.low} steps"
+    outcome.bounded.method = f"backward induction over {steps}, after {later.method}"
+    _take_bounded(
+        outcome,
+        "step-bounded: the optimal policy depends on the steps taken; the first choice is reported",
+    )
+
+
+def _complement(outcome: PropertyResult, until_direction: str, until_text: str) -> None:
+    """The values of a negated until from the until's: 1 minus them (the until's policy, for
+    the opposite optimum, attains them; their error bound is the until's)."""
+    assert outcome.values is not None
+    outcome.values = 1.0 - outcome.values
+    if outcome.exact_values is not None:
+        outcome.exact_values = [1 - v for v in outcome.exact_values]
+    outcome.notes.insert(0, f"checked as 1 - P{until_direction}=? [ {until_text} ]")
 
 
 def _note_exact_values(stats: dict, outcome: PropertyResult) -> None:
@@ -190,12 +243,12 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         outcome.bounded = cumulative_reward(
             mdp, state_rewards, action_rewards, path.step_bound, maximize, options.exact
         )
-        _take_bounded(outcome, path.step_bound)
+        _take_bounded(outcome, _first_choice(path.step_bound))
     elif isinstance(path, Instantaneous):
         outcome.bounded = instantaneous_reward(
             mdp, state_rewards, path.step, maximize, options.exact
         )
-        _take_bounded(outcome, path.step)
+        _take_bounded(outcome, _first_choice(path.step))
     else:
         raise RidegenError(
             f"total rewards ({prop.text}) are not supported",
@@ -203,15 +256,19 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         )
 
 
-def _take_bounded(outcome: PropertyResult, steps: int) -> None:
+def _take_bounded(outcome: PropertyResult, policy_note: str) -> None:
     """The values of a step-bounded result, and why its policy table shows only first
-    choices (and why a model with exact probabilities got floats)."""
+    choices (``policy_note``; and why a model with exact probabilities got floats)."""
     bounded = outcome.bounded
     assert bounded is not None
     outcome.values = bounded.values
     outcome.exact_values = bounded.exact_values
     _note_exact_values(bounded.stats, outcome)
-    outcome.notes.append(
+    outcome.notes.append(policy_note)
+
+
+def _first_choice(steps: int) -> str:
+    return (
         f"step-bounded: the optimal policy depends on the steps left; the first choice "
         f"with {steps} steps to go is reported"
     )

@@ -7,6 +7,7 @@ already evaluated to boolean arrays over the model's states.
 from ridegen.pctl.properties import (
     Cumulative,
     Instantaneous,
+    Next,
     Path,
     Property,
     Total,
@@ -20,6 +21,7 @@ from ridegen.pctl.properties import (
 __all__ = [
     "Cumulative",
     "Instantaneous",
+    "Next",
     "Path",
     "Property",
     "Total",

@@ -41,11 +41,28 @@ _TRUE = ast.Literal(True, "true")
 
 @dataclass(frozen=True, eq=False)
 class Until:
-    """``left U right`` (``F b`` is ``true U b``), within step_bound steps if it is set."""
+    """``left U right`` (``F b`` is ``true U b``), within step_bound steps if it is set, with
+    right counting from step ``low`` on (``U>=k``, ``U[k1,k2]``).
+
+    ``negated``: the path formula is this until's negation, as PRISM reads ``G a`` (``!(true U
+    !a)``), ``a W b`` (``!(!b U !a&!b)``) and ``a R b`` (``!(!a U !b)``); its probability is 1
+    minus the until's under the opposite optimum, whose policy attains it. ``text`` is the
+    until, as PRISM prints it, for saying so.
+    """
 
     left: Expr
     right: Expr
     step_bound: int | None = None
+    negated: bool = False
+    text: str = ""
+    low: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Next:
+    """``X b``: b holds in the next state (one step of the choice made now)."""
+
+    target: Expr
 
 
 @dataclass(frozen=True)
@@ -67,7 +84,7 @@ class Total:
     """``R[ C ]``: the total reward accumulated along the whole path."""
 
 
-Path = Until | Cumulative | Instantaneous | Total
+Path = Until | Next | Cumulative | Instantaneous | Total
 
 
 @dataclass(eq=False)
@@ -93,7 +110,25 @@ class Property:
     def has_policy(self) -> bool:
         """Whether its answer comes with a stationary policy: unbounded until and reachability
         rewards do; step bounds (a policy per step) and total rewards (refused) do not."""
-        return isinstance(self.path, Until) and self.path.step_bound is None
+        path = self.path
+        return isinstance(path, Until) and path.step_bound is None and path.low == 0
+
+    @property
+    def negated(self) -> bool:
+        """Whether its path is a negated until (G, W, R): its values are 1 minus the until's."""
+        return isinstance(self.path, Until) and self.path.negated
+
+    def decided_states(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where the path formula already holds and where it already fails, whatever comes
+        next: for ``a U b``, b and neither a nor b; for a negated until (``G``, ``W``, ``R``)
+        the other way round. None for other paths (``X``, rewards' step bounds)."""
+        path = self.path
+        if not isinstance(path, Until) or self.left_states is None or self.right_states is None:
+            return None
+        neither = ~self.left_states & ~self.right_states
+        if path.negated:
+            return neither, self.right_states
+        return self.right_states, neither
 
     def error(self, e: RidegenError) -> RidegenError:
         """An error about this property, placed at it in its file where it says nothing else."""
@@ -313,9 +348,13 @@ class _Resolver:
 
     def _probability(self, op: ast.ProbabilityOp, decl: ast.PropertyDecl, common: dict) -> Property:
         kind, direction, bound = self._operator(op, "P", upper=Fraction(1))
-        path = self._until(op.path, "P")
-        left = self.model.evaluate(path.left, self.labels)
-        right = self.model.evaluate(path.right, self.labels)
+        path = self._path(op.path, "P")
+        if isinstance(path, Next):
+            left = None
+            right = self.model.evaluate(path.target, self.labels)
+        else:
+            left = self.model.evaluate(path.left, self.labels)
+            right = self.model.evaluate(path.right, self.labels)
         return Property(
             **common,
             kind=kind,
@@ -417,50 +456,83 @@ class _Resolver:
             raise LocatedError.at(expr, f"the step bound {what}{value} is negative")
         return value
 
-    def _until(self, path: Expr, letter: str) -> Until:
+    def _path(self, path: Expr, letter: str) -> Until | Next:
         core = ex.strip_parens(path)
         kind = type(core)
         if kind is ast.TemporalUnary:
             op = core.op
+            if op == "X":
+                if core.bound is not None:
+                    raise LocatedError.at(core.bound, "a step bound is not allowed on X")
+                return Next(self._resolve(core.operand))
+            low, high = self._step_bound(core.bound)
             if op == "F":
-                steps = self._step_bound(core.bound)
-                return Until(self.model.resolve(_TRUE), self._resolve(core.operand), steps)
-            if op == "G":
-                raise LocatedError.at(
-                    core,
-                    "the G operator (always) is not supported",
-                    "P>=p [ G a ] is P<=1-p [ F !a ]; Pmax=? [ G a ] is 1 - Pmin=? [ F !a ]",
-                )
-            raise LocatedError.at(core, "the X operator (next) is not supported")
+                target = self._resolve(core.operand)
+                return Until(self.model.resolve(_TRUE), target, high, low=low)
+            return self._negated(core, _TRUE, core.operand, low, high)
         if kind is ast.TemporalBinary:
-            op = core.op
-            if op == "W":
-                raise LocatedError.at(core, "the W operator (weak until) is not supported")
-            if op == "R":
-                raise LocatedError.at(core, "the R operator (release) is not supported")
-            steps = self._step_bound(core.bound)
-            return Until(self._resolve(core.left), self._resolve(core.right), steps)
+            low, high = self._step_bound(core.bound)
+            if core.op == "U":
+                return Until(self._resolve(core.left), self._resolve(core.right), high, low=low)
+            if low:
+                assert core.bound is not None
+                raise LocatedError.at(
+                    core.bound,
+                    f"lower step bounds on {core.op} are not supported",
+                    "only U, F and G take them (U>=k, F[k1,k2], G>=k)",
+                )
+            return self._negated(core, core.left, core.right, low, high)
         for node in ex.postorder(core):
             if type(node) is ast.Unsupported:
                 raise LocatedError.at(node, f"{node.what} is not supported", node.hint)
-        raise LocatedError.at(core, f"{letter}[ ] must contain a path formula: F b or a U b")
+        raise LocatedError.at(
+            core, f"{letter}[ ] must contain a path formula: F b, G b, X b, a U b, a W b or a R b"
+        )
 
-    def _step_bound(self, bound: ast.TimeBound | None) -> int | None:
+    def _negated(
+        self,
+        core: ast.TemporalUnary | ast.TemporalBinary,
+        left: Expr,
+        right: Expr,
+        low: int,
+        high: int | None,
+    ) -> Until:
+        """G, W or R as the negation of an until, its operands checked as the user wrote them."""
+        resolved = self._resolve(left), self._resolve(right)
+        until_left, until_right = negated_until(core.op, *resolved)
+        shown_left, shown_right = negated_until(core.op, left, right)
+        bound = "" if core.bound is None else ex._bound_text(core.bound, ex.to_prism)
+        text = f"{ex.to_prism(shown_left)} U{bound} {ex.to_prism(shown_right)}"
+        return Until(until_left, until_right, high, negated=True, text=text, low=low)
+
+    def _step_bound(self, bound: ast.TimeBound | None) -> tuple[int, int | None]:
+        """The first and the last step at which the right operand counts (None: no last)."""
         if bound is None:
-            return None
-        if bound.op not in ("<=", "<"):
-            raise LocatedError.at(
-                bound,
-                "only upper step bounds (U<=k, F<=k) are supported, "
-                f"found {ex._bound_text(bound, ex.to_prism)}",
-            )
-        assert bound.high is not None
-        steps = self._steps(bound.high, bound.op)
-        if bound.op == "<":
-            if steps == 0:
-                raise LocatedError.at(bound, "the step bound <0 can never be met")
-            steps -= 1
-        return steps
+            return 0, None
+        shown = ex._bound_text(bound, ex.to_prism)
+        if bound.op in ("<=", "<"):
+            assert bound.high is not None
+            high = self._steps(bound.high, bound.op)
+            if bound.op == "<":
+                if high == 0:
+                    raise LocatedError.at(bound, "the step bound <0 can never be met")
+                high -= 1
+            return 0, high
+        if bound.op == "[]":
+            assert bound.low is not None and bound.high is not None
+            low = self._steps(bound.low, "[")
+            high = self._steps(bound.high, f"[{ex.to_prism(bound.low)},")
+            if low > high:
+                raise LocatedError.at(bound, f"the step interval {shown} is empty")
+            return low, high
+        assert bound.low is not None
+        low = self._steps(bound.low, bound.op)
+        if bound.op == ">":
+            return low + 1, None
+        if bound.op == "=":
+            return low, low
+        assert bound.op == ">=", bound.op
+        return low, None
 
     def _resolve(self, expr: Expr) -> Expr:
         return self.model.resolve(expr, self.constants, self.labels)
@@ -493,11 +565,35 @@ def _all_nodes(expr: Expr) -> list[Expr]:
     return ex.postorder(expr)
 
 
+def negated_until(op: str, left: Expr, right: Expr) -> tuple[Expr, Expr]:
+    """The until whose negation ``G right`` (left is true), ``left W right`` or ``left R
+    right`` is: ``!(true U !b)``, ``!(!b U !a&!b)``, ``!(!a U !b)`` (as PRISM reads them)."""
+    if op == "G":
+        return _TRUE, _not(right)
+    if op == "W":
+        return _not(right), ast.Binary("&", _not(left), _not(right), line=left.line,
+                                       column=left.column)  # fmt: skip
+    assert op == "R", op
+    return _not(left), _not(right)
+
+
+def _not(expr: Expr) -> Expr:
+    """``!expr``, in parentheses where PRISM would need them, placed where expr is; ``!!a``
+    is ``a``."""
+    if isinstance(expr, ast.Unary) and expr.op == "!":
+        return expr.operand
+    place = {"line": expr.line, "column": expr.column}
+    atomic = (ast.Literal, ast.Ident, ast.LabelRef, ast.Paren, ast.Call)
+    operand = expr if isinstance(expr, atomic) else ast.Paren(expr, **place)
+    return ast.Unary("!", operand, **place)
+
+
 def settled_states(decls: list[ast.PropertyDecl]) -> Expr | None:
     """Where every one of these properties' outcome is settled by the state alone, so that
     exploring past it changes no value elsewhere (Storm's builder's terminal states): for
     ``P [ a U b ]`` and ``P [ F b ]`` (unbounded or bounded above) where b holds or neither a
-    nor b does, for ``R [ F b ]`` where b holds. None where some property is of another
+    nor b does, for ``G``, ``W`` and ``R`` likewise for the until they negate, for ``R [ F b
+    ]`` where b holds. None where some property is of another
     kind, or its a or b is not a plain state formula (a nested P or R, "init", "deadlock").
     """
     settled: list[Expr] = []
@@ -517,10 +613,15 @@ def settled_states(decls: list[ast.PropertyDecl]) -> Expr | None:
 def _settled(expr: Expr) -> Expr | None:
     if isinstance(expr, ast.ProbabilityOp):
         path = ex.strip_parens(expr.path)
+        left: Expr | None
         if isinstance(path, ast.TemporalUnary) and path.op == "F":
             left, right, bound = None, path.operand, path.bound
+        elif isinstance(path, ast.TemporalUnary) and path.op == "G":
+            left, right, bound = (*negated_until("G", _TRUE, path.operand), path.bound)
         elif isinstance(path, ast.TemporalBinary) and path.op == "U":
             left, right, bound = path.left, path.right, path.bound
+        elif isinstance(path, ast.TemporalBinary) and path.op in ("W", "R"):
+            left, right, bound = (*negated_until(path.op, path.left, path.right), path.bound)
         else:
             return None
         if bound is not None and bound.op not in ("<=", "<"):
