@@ -384,3 +384,29 @@ def test_lower_bound_report() -> None:
     assert "Method: backward induction over 2 steps, after lp" in out.output
     assert "Result: 0.56 (exact: 14/25)" in out.output
     assert "value = maximal probability from step 2 on" in out.output
+
+
+def test_a_prism_strategy_for_weak_until_is_judged_by_the_property_s_values(
+    tmp_path: Path,
+) -> None:
+    """Pmin=? [ !R3 W R2 ] on Fig. 3: at q1, a2 gives 5/9 (x = x/10 + 1/2), a3 gives 14/25,
+    and a4 keeps the robot in q0 and q1 for ever, which satisfies W: 1."""
+    props, log = tmp_path / "w.props", tmp_path / "w.log"
+    props.write_text('"w": Pmin=? [ !"is_R3" W "is_R2" ];\n')
+    log.write_text("Result: 0.5555555555555556 (exact floating point)\n")
+    runner = CliRunner()
+    for action, verdict, shown in (
+        ("a2", "agree", None),
+        ("a3", "DIFFER", "PRISM a3, ridegen a2; value under PRISM's 0.56, optimum "
+                         "0.5555555555555556"),
+        ("a4", "DIFFER", "PRISM a4, ridegen a2; value under PRISM's 1.0, optimum "
+                         "0.5555555555555556"),
+    ):  # fmt: skip
+        strategy = tmp_path / f"{action}.strat"
+        strategy.write_text(f"(0)=a1\n(1)={action}\n")
+        out = runner.invoke(cli, ["diff", str(FIG3), str(props), str(log), "--strategy",
+                                  str(strategy)])  # fmt: skip
+        assert out.exit_code == (0 if verdict == "agree" else 1), out.output
+        assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
+        if shown is not None:
+            assert shown in out.output, out.output

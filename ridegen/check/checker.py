@@ -32,6 +32,8 @@ from ridegen.check.rewards import RewardResult, reachability_reward, refuse_nega
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 from ridegen.pctl import Cumulative, Instantaneous, Next, Property, Until
+from ridegen.prism.ast import LocatedError
+from ridegen.prism.parser import located
 
 COMPARE: dict[str, Callable[[object, object], bool]] = {
     ">=": operator.ge,
@@ -113,6 +115,7 @@ def check_property(prop: Property, options: Options) -> PropertyResult:
     clock = time.perf_counter()
     outcome = PropertyResult(prop)
     try:
+        _check_nested(prop, options, outcome)
         _solve(mdp, prop, options, outcome)
     except RidegenError as e:
         outcome.error = prop.error(e)
@@ -122,6 +125,46 @@ def check_property(prop: Property, options: Options) -> PropertyResult:
 
 def check_properties(properties: list[Property], options: Options) -> list[PropertyResult]:
     return [check_property(prop, options) for prop in properties]
+
+
+def _check_nested(prop: Property, options: Options, outcome: PropertyResult) -> None:
+    """Check the bounded operators nested in the property's state formulas, then evaluate
+    those formulas with their verdicts (as PRISM and Storm do, every state's). A nested bound
+    decided by floating values within their error of the threshold is noted: its verdict
+    there depends on rounding."""
+    if prop.settled:
+        return
+    assert prop.model is not None
+    verdicts: dict[str, np.ndarray] = {}
+    for name, inner in prop.nested.items():
+        result = check_property(inner, options)
+        if result.error is not None:
+            raise result.error
+        assert result.satisfied is not None and inner.bound is not None
+        verdicts[name] = result.satisfied
+        count, total = int(result.satisfied.sum()), prop.model.mdp.n_states
+        outcome.notes.append(f"nested {inner.text}: true in {count} of {total} states")
+        outcome.notes.extend(_close_verdicts(result, float(inner.bound[1])))
+    try:
+        prop.settle(verdicts)
+    except LocatedError as e:
+        assert prop.source is not None
+        raise located(prop.source, e) from None
+
+
+def _close_verdicts(result: PropertyResult, threshold: float) -> list[str]:
+    if result.exact_values is not None or result.values is None:
+        return []
+    precision = result.precision
+    margin = max(precision.bound or 0.0, 1e-12) if precision is not None else 1e-12
+    close = np.abs(result.values - threshold) <= margin
+    if not close.any():
+        return []
+    return [
+        f"nested {result.prop.text}: in {int(close.sum())} states the value is within "
+        f"{margin:.1e} of {threshold!r}, so the verdict there depends on rounding (use --exact "
+        "where the model is exact)"
+    ]
 
 
 def _solve(mdp: MDP, prop: Property, options: Options, outcome: PropertyResult) -> None:

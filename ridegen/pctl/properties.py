@@ -105,6 +105,25 @@ class Property:
     expression: Expr | None = field(default=None, repr=False)
     model: Model | None = field(default=None, repr=False)
     source: SourceText | None = field(default=None, repr=False)
+    nested: dict[str, Property] = field(default_factory=dict, repr=False)
+    file_labels: Mapping[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def settled(self) -> bool:
+        """Whether its state sets are known (not before its nested operators are checked)."""
+        return not self.nested or self.right_states is not None
+
+    def settle(self, nested_states: Mapping[str, np.ndarray]) -> None:
+        """Evaluate the path's state formulas, given the states satisfying each nested
+        operator (by the label names they stand for in them)."""
+        assert self.model is not None
+        labels = {**self.file_labels, **nested_states}
+        path = self.path
+        if isinstance(path, Next):
+            self.right_states = self.model.evaluate(path.target, labels)
+        elif isinstance(path, Until):
+            self.left_states = self.model.evaluate(path.left, labels)
+            self.right_states = self.model.evaluate(path.right, labels)
 
     @property
     def has_policy(self) -> bool:
@@ -200,6 +219,8 @@ class _Resolver:
         self.origins = origins
         self.constants: dict[str, tuple[str, Value]] = {}
         self.labels: dict[str, np.ndarray] = {}
+        self._nesting: list[dict[str, Property]] = []  # the nested operators of each level
+        self._pending: dict[str, np.ndarray] = {}  # their labels, known once they are checked
 
     def resolve(self, tree: ast.PropertiesFile) -> list[Property]:
         self._constants(tree.constants)
@@ -309,6 +330,13 @@ class _Resolver:
                 )
             if decl.name in self.labels or decl.name in self.model.mdp.labels:
                 raise LocatedError.at(decl, f'the label "{decl.name}" is already defined')
+            for node in ex.postorder(decl.value):
+                if type(node) in (ast.ProbabilityOp, ast.RewardOp):
+                    raise LocatedError.at(
+                        node,
+                        f"a label cannot contain a {ex.node_operator(node)} operator",
+                        "write the operator where the label is used",
+                    )
             self.labels[decl.name] = self._states(decl.value)
 
     def _states(self, expr: Expr) -> np.ndarray:
@@ -327,10 +355,8 @@ class _Resolver:
             "column": decl.column,
             "source": self.source,
         }
-        if type(expr) is ast.ProbabilityOp:
-            return self._probability(expr, decl, common)
-        if type(expr) is ast.RewardOp:
-            return self._reward(expr, decl, common)
+        if type(expr) in (ast.ProbabilityOp, ast.RewardOp):
+            return self._operator_property(expr, decl.value, common)
         for node in ex.postorder(expr):
             if type(node) is ast.Unsupported:
                 raise LocatedError.at(node, f"{node.what} is not supported", node.hint)
@@ -346,32 +372,64 @@ class _Resolver:
             'a property must be a P or R operator, e.g. Pmax=? [ F "goal" ]',
         )
 
-    def _probability(self, op: ast.ProbabilityOp, decl: ast.PropertyDecl, common: dict) -> Property:
+    def _operator_property(
+        self, op: ast.ProbabilityOp | ast.RewardOp, expression: Expr, common: dict
+    ) -> Property:
+        """A P or R operator as a property, with the operators nested in its state formulas
+        as properties of their own; its state sets are evaluated now, or, where it has nested
+        operators, once they are checked (:meth:`Property.settle`)."""
+        self._nesting.append({})
+        try:
+            if type(op) is ast.ProbabilityOp:
+                prop = self._probability(op, expression, common)
+            else:
+                prop = self._reward(op, expression, common)
+        finally:
+            nested = self._nesting.pop()
+        prop.nested = nested
+        prop.file_labels = self.labels
+        if not nested:
+            prop.settle({})
+        return prop
+
+    def _nested(self, op: ast.ProbabilityOp | ast.RewardOp) -> Expr:
+        """A bounded P or R operator inside a state formula: a property of its own, checked
+        before the one around it, and a label of the states that satisfy it meanwhile."""
+        letter = "P" if type(op) is ast.ProbabilityOp else "R"
+        if op.relation is None:
+            raise LocatedError.at(
+                op,
+                f"a {letter} operator inside a state formula needs a bound, not "
+                f"{letter}{'' if op.query == '=' else op.query}=?",
+                f"for example {letter}>=0.9 [ ... ]; a query ({letter}max=?) is a property of "
+                "its own",
+            )
+        text = ex.to_prism(op)
+        common = {"name": None, "text": text, "line": op.line, "column": op.column,
+                  "source": self.source}  # fmt: skip
+        inner = self._operator_property(op, op, common)
+        name = f"\0nested {len(self._pending)}: {text}"
+        self._pending[name] = np.zeros(self.model.mdp.n_states, dtype=bool)
+        self._nesting[-1][name] = inner
+        return ast.LabelRef(name, line=op.line, column=op.column)
+
+    def _probability(self, op: ast.ProbabilityOp, expression: Expr, common: dict) -> Property:
         kind, direction, bound = self._operator(op, "P", upper=Fraction(1))
         path = self._path(op.path, "P")
-        if isinstance(path, Next):
-            left = None
-            right = self.model.evaluate(path.target, self.labels)
-        else:
-            left = self.model.evaluate(path.left, self.labels)
-            right = self.model.evaluate(path.right, self.labels)
         return Property(
             **common,
             kind=kind,
             direction=direction,
             bound=bound,
             path=path,
-            left_states=left,
-            right_states=right,
-            expression=decl.value,
+            expression=expression,
             model=self.model,
         )
 
-    def _reward(self, op: ast.RewardOp, decl: ast.PropertyDecl, common: dict) -> Property:
+    def _reward(self, op: ast.RewardOp, expression: Expr, common: dict) -> Property:
         _, direction, bound = self._operator(op, "R", upper=None)
         reward = self._reward_name(op)
         path: Path
-        left = right = None
         contents = op.path
         if isinstance(contents, ast.RewardPath):
             if contents.kind == "S":
@@ -395,8 +453,6 @@ class _Resolver:
                 raise LocatedError.at(core.bound, "a step bound is not allowed in R[ F ... ]")
             target = core.operand
             path = Until(self.model.resolve(_TRUE), self._resolve(target))
-            left = np.ones(self.model.mdp.n_states, dtype=bool)
-            right = self.model.evaluate(path.right, self.labels)
         return Property(
             **common,
             kind="reward",
@@ -404,9 +460,7 @@ class _Resolver:
             bound=bound,
             path=path,
             reward=reward,
-            left_states=left,
-            right_states=right,
-            expression=decl.value,
+            expression=expression,
             model=self.model,
         )
 
@@ -535,7 +589,15 @@ class _Resolver:
         return low, None
 
     def _resolve(self, expr: Expr) -> Expr:
-        return self.model.resolve(expr, self.constants, self.labels)
+        if any(type(node) in (ast.ProbabilityOp, ast.RewardOp) for node in ex.postorder(expr)):
+
+            def lift(node: Expr, kids: list[Expr]) -> Expr:
+                if type(node) in (ast.ProbabilityOp, ast.RewardOp):
+                    return self._nested(node)
+                return ex.with_children(node, kids)
+
+            expr = ex.transform(expr, lift)
+        return self.model.resolve(expr, self.constants, {**self.labels, **self._pending})
 
     def _reward_name(self, op: ast.RewardOp) -> str:
         names = self.model.reward_names

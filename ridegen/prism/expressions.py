@@ -358,8 +358,8 @@ def _check_node(node: Expr, context: str, labels: bool) -> None:
             raise LocatedError.at(node, f"{_describe(node)} cannot be used in a model")
         raise LocatedError.at(
             node,
-            f"nested {node_operator(node)} operators are not supported",
-            "a property may contain one P or R operator, at its top",
+            f"{node_operator(node)} operators cannot be used {context}",
+            "a property's path formula may contain bounded ones: Pmax=? [ F P>=0.9 [ G a ] ]",
         )
     if kind in (ast.TemporalUnary, ast.TemporalBinary):
         if context == "in a model":
