@@ -22,7 +22,7 @@ from ridegen.check.graph import backward_reachable, concatenated_ranges
 from ridegen.files import comment_text
 from ridegen.mdp import MDP
 from ridegen.numbers import decimal_text
-from ridegen.pctl import Cumulative, Instantaneous, Next, Until
+from ridegen.pctl import Cumulative, Instantaneous, Next, Total, Until
 from ridegen.prism import Model
 
 POLICY_ROWS_ALL = 100
@@ -348,6 +348,8 @@ def _quantity(result: PropertyResult) -> str:
         return f"probability within {path.step_bound} steps"
     if isinstance(path, Next):
         return "probability that the next state satisfies it"
+    if isinstance(path, Total):
+        return "expected total reward"
     return "expected reward" if result.prop.kind == "reward" else "probability"
 
 
@@ -467,6 +469,8 @@ def value_meaning(result: PropertyResult) -> str:
     if result.bounded is not None:
         optimal = "maximal" if result.prop.direction == "max" else "minimal"
         return f"{optimal} {_quantity(result)}"
+    if result.reward is not None and isinstance(result.prop.path, Total):
+        return "expected total reward under it"
     if result.reward is not None:
         return "expected reward until the target under it"
     return "probability under it"

@@ -21,7 +21,7 @@ from ridegen.check.checker import Options, PropertyResult, check_properties
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import check_writable, read_source, write_text_atomic
 from ridegen.mdp import MDP
-from ridegen.pctl import Property, parse_properties, property_constant_names
+from ridegen.pctl import Property, Total, parse_properties, property_constant_names
 from ridegen.pctl.properties import settled_states
 from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, ast, load_model
 from ridegen.prism.ast import Expr
@@ -658,6 +658,11 @@ def diff_strategy(
     solved = result.solved
     assert solved is not None and result.prop.model is not None
     prop = result.prop
+    if isinstance(prop.path, Total):
+        raise RidegenError(
+            f"--strategy does not compare strategies for total rewards ({prop.text}) yet",
+            hint="compare the values (without --strategy), or a strategy for R[ F b ]",
+        )
     mdp = prop.model.mdp
     by_tuple = {mdp.state_tuple(s): s for s in range(mdp.n_states)}
     policy = solved.policy.copy()

@@ -306,10 +306,16 @@ def test_infinite_rewards_in_json(tmp_path: Path) -> None:
     assert prop["result"] == "Infinity" and prop["values"][2] == 0.0
 
 
-def test_unsupported_reward_forms() -> None:
+def test_total_steps_of_consensus_are_infinite() -> None:
+    """Every step, the finished states' self-loops too, costs 1: Storm gives infinity for both
+    optima as well."""
     model = str(QVBS / "consensus" / "consensus.2.prism")
-    code, _, err = run("check", model, "--const", "K=2", "--prop", 'R{"steps"}max=? [ C ]')
-    assert code == 2 and "total rewards" in err
+    for optimum in ("max", "min"):
+        code, out, err = run("check", model, "--const", "K=2", "--policy", "none", "--prop",
+                             f'R{{"steps"}}{optimum}=? [ C ]')  # fmt: skip
+        assert code == 0, err
+        assert "Precomputation: target = 0, inf = 272, maybe = 0" in out
+        assert "Result: Infinity (exact)" in out
 
 
 def test_exact_rewards_where_rewards_are_decimals() -> None:

@@ -29,6 +29,7 @@ from ridegen.check.bounded import (
 from ridegen.check.iterate import Precision
 from ridegen.check.reach import ReachabilityResult, until
 from ridegen.check.rewards import RewardResult, reachability_reward, refuse_negative
+from ridegen.check.total import total_reward
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 from ridegen.pctl import Cumulative, Instantaneous, Next, Property, Until
@@ -293,10 +294,10 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
         )
         _take_bounded(outcome, _first_choice(path.step))
     else:
-        raise RidegenError(
-            f"total rewards ({prop.text}) are not supported",
-            hint="use R[ F b ] (until b is reached) or R[ C<=k ] (within k steps)",
-        )
+        outcome.reward = total_reward(mdp, state_rewards, action_rewards, maximize, options.exact)
+        outcome.values = outcome.reward.values
+        outcome.exact_values = outcome.reward.exact_values
+        _note_exact_values(outcome.reward.stats, outcome)
 
 
 def _take_bounded(outcome: PropertyResult, policy_note: str) -> None:

@@ -127,9 +127,11 @@ class Property:
 
     @property
     def has_policy(self) -> bool:
-        """Whether its answer comes with a stationary policy: unbounded until and reachability
-        rewards do; step bounds (a policy per step) and total rewards (refused) do not."""
+        """Whether its answer comes with a stationary policy: unbounded until, reachability
+        and total rewards do; step bounds (a policy per step) do not."""
         path = self.path
+        if isinstance(path, Total):
+            return True
         return isinstance(path, Until) and path.step_bound is None and path.low == 0
 
     @property
