@@ -637,6 +637,7 @@ def diff_strategy(
     """
     from ridegen.check.policy import policy_values
     from ridegen.check.rewards import choice_rewards, policy_reward_values
+    from ridegen.check.total import policy_total_values
     from ridegen.diff import read_prism_output
 
     source = read_source(strategy_file, "PRISM strategy")
@@ -658,11 +659,6 @@ def diff_strategy(
     solved = result.solved
     assert solved is not None and result.prop.model is not None
     prop = result.prop
-    if isinstance(prop.path, Total):
-        raise RidegenError(
-            f"--strategy does not compare strategies for total rewards ({prop.text}) yet",
-            hint="compare the values (without --strategy), or a strategy for R[ F b ]",
-        )
     mdp = prop.model.mdp
     by_tuple = {mdp.state_tuple(s): s for s in range(mdp.n_states)}
     policy = solved.policy.copy()
@@ -713,12 +709,18 @@ def diff_strategy(
         if len(matching) > 1:
             ambiguous += 1
         policy[state] = _best_choice(mdp, matching, solved.values, rewards, solved.maximize)
-    assert prop.right_states is not None
     infinite = np.zeros(mdp.n_states, dtype=bool)
     if result.reward is not None:
         # Where the optimum is infinite the strategy must attain infinity too: Rmin's does by
-        # any choice, Rmax's only by missing the target with positive probability.
-        theirs = policy_reward_values(mdp, state_rewards, action_rewards, prop.right_states, policy)
+        # any choice, Rmax's only by missing the target with positive probability (or, for
+        # total rewards, by reaching a rewarding end of the chain).
+        if isinstance(prop.path, Total):
+            theirs = policy_total_values(mdp, state_rewards, action_rewards, policy)
+        else:
+            assert prop.right_states is not None
+            theirs = policy_reward_values(
+                mdp, state_rewards, action_rewards, prop.right_states, policy
+            )
         infinite = np.isinf(solved.values)
         with np.errstate(invalid="ignore"):
             deviation = np.where(
@@ -727,7 +729,7 @@ def diff_strategy(
         tolerance = max(solved.precision.bound or 0.0, 1e-9 * max(1.0, float(
             np.abs(solved.values[~infinite]).max(initial=0.0))))  # fmt: skip
     else:
-        assert prop.left_states is not None
+        assert prop.left_states is not None and prop.right_states is not None
         theirs = policy_values(mdp, prop.left_states, prop.right_states, policy)
         deviation = np.abs(theirs - solved.values)
         tolerance = max(solved.precision.bound or 0.0, 1e-9)

@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ridegen.check.checker import Options, PropertyResult, check_property
 from ridegen.check.rewards import choice_rewards
+from ridegen.check.total import policy_total_values
 from ridegen.cli import cli
 from ridegen.files import read_source
 from ridegen.mdp import MDP
@@ -37,14 +38,12 @@ def sparse_reward_model(rng: random.Random) -> str:
     actions = [a for a in "abc" if f"[{a}]" in text]
     items = [f"  [{a}] {rng.choice(['true', 'g=0', 'v0>1', 'f0'])} : {rng.choice([1, 2, 0.5])};"
              for a in actions]  # fmt: skip
-    if rng.random() < 0.5:
+    if rng.random() < 0.5 or not items:  # (Storm refuses a reward structure of no items)
         text = text.replace("endmodule", "  [] true -> true;\nendmodule", 1)
         items += [
             f"  v0={rng.randint(0, 3)} & g={rng.randint(0, 3)} : {rng.choice([1, 3])};",
             f"  [] v0>2 : {rng.choice([0, 1])};",
         ]
-    if not items:  # an empty rewards block is refused by Storm
-        items = ["  [] false : 1;"]
     chosen = rng.sample(items, rng.randint(1, len(items)))
     return f'{text}rewards "r"\n' + "\n".join(chosen) + "\nendrewards\n"
 
@@ -125,6 +124,10 @@ def test_total_rewards_against_storm_and_their_chains(seed: int, tmp_path: Path)
         finite = np.isfinite(result.values)
         assert (np.isinf(theirs) == ~finite).all(), text
         assert np.abs(theirs[finite] - result.values[finite]).max(initial=0) <= 1e-8, text
+        # what `ridegen diff --strategy` computes for a strategy, here ridegen's own
+        ours = policy_total_values(mdp, state_rewards, action_rewards, result.policy)
+        assert (np.isinf(ours) == ~finite).all(), text
+        assert np.abs(ours[finite] - theirs[finite]).max(initial=0) <= 1e-8, text
 
 
 HAND = """mdp
@@ -179,3 +182,20 @@ def test_total_reward_report_and_strategy(tmp_path: Path) -> None:
     assert strategy.read_text().splitlines() == [
         "(0)=a", "(1)=d", "(2)=e", "(3)=f", "(4)=g"
     ]  # fmt: skip
+
+
+def test_a_prism_strategy_for_a_total_reward_is_judged_by_its_chain(tmp_path: Path) -> None:
+    """At x=1, c leads back to x=0, where a pays 1 again: V = 1 + V/2 = 2 instead of 5/2."""
+    path, props, log = tmp_path / "hand.nm", tmp_path / "t.props", tmp_path / "t.log"
+    path.write_text(HAND)
+    props.write_text('"t": R{"r"}max=? [ C ];\n')
+    log.write_text("Result: 2.5 (exact floating point)\n")
+    runner = CliRunner()
+    for action, verdict in (("d", "agree"), ("c", "DIFFER")):
+        strategy = tmp_path / f"{action}.strat"
+        strategy.write_text(f"(0)=a\n(1)={action}\n(2)=e\n(3)=f\n(4)=g\n")
+        out = runner.invoke(cli, ["diff", str(path), str(props), str(log), "--strategy",
+                                  str(strategy)])  # fmt: skip
+        assert out.exit_code == (0 if verdict == "agree" else 1), out.output
+        assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
+    assert "(x=1): PRISM c, ridegen d; value under PRISM's 2.0, optimum 3.0" in out.output

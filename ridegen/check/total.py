@@ -256,3 +256,38 @@ def _mask(n: int, states: np.ndarray) -> np.ndarray:
     mask = np.zeros(n, dtype=bool)
     mask[states] = True
     return mask
+
+
+def policy_total_values(
+    mdp: MDP, state_rewards: np.ndarray, action_rewards: np.ndarray, policy: np.ndarray
+) -> np.ndarray:
+    """The expected total reward of each state in the policy's induced Markov chain (every
+    state needs one of its own choices): the same analysis, of the model that offers only the
+    policy's choices."""
+    if not (
+        (policy >= 0) & (mdp.choice_state[np.maximum(policy, 0)] == np.arange(mdp.n_states))
+    ).all():
+        raise ValueError("the policy must choose one of each state's own choices")
+    chain = _restricted(mdp, policy)
+    return total_reward(chain, state_rewards, action_rewards[policy], True, exact=False).values
+
+
+def _restricted(mdp: MDP, policy: np.ndarray) -> MDP:
+    """The model with only the chosen choice of each state."""
+    lengths = np.diff(mdp.transition_start)[policy]
+    transition_start = np.zeros(mdp.n_states + 1, dtype=np.int64)
+    np.cumsum(lengths, out=transition_start[1:])
+    entries = concatenated_ranges(mdp.transition_start[policy], mdp.transition_start[policy + 1])
+    exact = None
+    if mdp.exact is not None:
+        exact = ExactProbabilities(mdp.exact.numerator[entries], mdp.exact.denominator[entries])
+    return MDP(
+        choice_start=np.arange(mdp.n_states + 1, dtype=np.int64),
+        choice_action=mdp.choice_action[policy],
+        actions=mdp.actions,
+        transition_start=transition_start,
+        transition_target=mdp.transition_target[entries],
+        transition_probability=mdp.transition_probability[entries],
+        initial_state=mdp.initial_state,
+        exact=exact,
+    )
