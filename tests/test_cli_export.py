@@ -206,6 +206,9 @@ def test_good_input_through_a_real_process() -> None:
         ('R{"time"}min=? [ F D ]', 'R{"time"}min=? [ F "is_D" ]'),
         ("Pmax=? [ true U<=5 D ]", 'Pmax=? [ true U<=5 "is_D" ]'),
         ("Pmax=? [ S W R ]", 'Pmax=? [ "is_S" W "is_R" ]'),
+        ("Pmax=? [ (S | R) R D ]", 'Pmax=? [ ("is_S" | "is_R") R "is_D" ]'),
+        ("Pmax=? [ F P>=0.9 [ G !U ] ]", 'Pmax=? [ F P>=0.9 [ G !"is_U" ] ]'),
+        ("Pmin=? [ S U[2,5] D ]", 'Pmin=? [ "is_S" U[2,5] "is_D" ]'),
     ],
 )
 def test_spec_translates_property_names(spec: str, expected: str) -> None:

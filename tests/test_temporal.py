@@ -410,3 +410,22 @@ def test_a_prism_strategy_for_weak_until_is_judged_by_the_property_s_values(
         assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
         if shown is not None:
             assert shown in out.output, out.output
+
+
+def test_ride_exported_and_checked_like_storm(tmp_path: Path) -> None:
+    """The whole pipeline on the shipped RIDE environment: export, then the new operators."""
+    ride = tmp_path / "ride.nm"
+    out = CliRunner().invoke(cli, ["export", str(Path(__file__).parent.parent / "models" /
+                                                 "ride.yaml"), "-o", str(ride)])  # fmt: skip
+    assert out.exit_code == 0, out.output
+    model = load_model(read_source(ride))
+    for text, storm_text, complement in [
+        ('Pmax=? [ !"is_U" W "is_D" ]', 'Pmin=? [ !"is_D" U "is_U" & !"is_D" ]', True),
+        ('Pmin=? [ G<=6 !"is_U" ]', 'Pmax=? [ F<=6 "is_U" ]', True),
+        ('Pmax=? [ X "is_D" ]', 'Pmax=? [ X "is_D" ]', False),
+        ('Pmax=? [ F[2,6] "is_D" ]', 'Pmax=? [ F[2,6] "is_D" ]', False),
+        ('Pmax=? [ F P>=0.5 [ X "is_D" ] ]', 'Pmax=? [ F P>=0.5 [ X "is_D" ] ]', False),
+    ]:
+        result = checked(model, text)
+        storm = storm_values_by_valuation(ride, storm_text, exact=True)
+        assert_like_storm(model, result, storm, complement, text)
