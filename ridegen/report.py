@@ -696,7 +696,8 @@ def precomputation(result: PropertyResult) -> dict[str, int]:
     """The sizes PRISM logs: yes/no/maybe for probabilities, target/inf/maybe for rewards; and
     for rewards "zero", the maybe states the graph alone shows to be worth 0, where there are
     any (PRISM solves them with the rest). For G, W and R, yes and no are the path formula's
-    (the no and yes of the until it negates)."""
+    (the no and yes of the until it negates); for total rewards "staying" counts the states of
+    the end components where the policy may stay for good."""
     if result.reach is not None:
         reach = result.reach
         yes, no = (reach.no, reach.yes) if result.prop.negated else (reach.yes, reach.no)
@@ -704,7 +705,8 @@ def precomputation(result: PropertyResult) -> dict[str, int]:
                 "maybe": int(reach.maybe.sum())}  # fmt: skip
     assert result.reward is not None
     reward = result.reward
-    sizes = {"target": int(reward.target.sum()), "inf": int(reward.infinite.sum()),
+    settled = "staying" if isinstance(result.prop.path, Total) else "target"
+    sizes = {settled: int(reward.target.sum()), "inf": int(reward.infinite.sum()),
              "maybe": int(reward.maybe.sum())}  # fmt: skip
     if reward.zero is not None and reward.zero.any():
         sizes["zero"] = int(reward.zero.sum())

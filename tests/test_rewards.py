@@ -314,7 +314,7 @@ def test_total_steps_of_consensus_are_infinite() -> None:
         code, out, err = run("check", model, "--const", "K=2", "--policy", "none", "--prop",
                              f'R{{"steps"}}{optimum}=? [ C ]')  # fmt: skip
         assert code == 0, err
-        assert "Precomputation: target = 0, inf = 272, maybe = 0" in out
+        assert "Precomputation: staying = 0, inf = 272, maybe = 0" in out
         assert "Result: Infinity (exact)" in out
 
 

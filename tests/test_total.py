@@ -179,6 +179,8 @@ def test_total_reward_report_and_strategy(tmp_path: Path) -> None:
     assert out.exit_code == 0, out.output
     assert "Result: 2.5 (exact: 5/2)" in out.output
     assert "value = expected total reward under it" in out.output
+    # x=2, x=3 and x=4 loop for good; x=0 and x=1 form no end component (a leaves it)
+    assert "Precomputation: staying = 3, inf = 0, maybe = 2" in out.output
     assert strategy.read_text().splitlines() == [
         "(0)=a", "(1)=d", "(2)=e", "(3)=f", "(4)=g"
     ]  # fmt: skip
