@@ -7,6 +7,7 @@ import random
 import time
 from fractions import Fraction
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,8 +15,9 @@ from generators import random_reward_model, stiffen
 from references import storm_values_by_valuation, valuation_key
 from test_differential import error_against_storm, load_beside_storm
 
-from ridegen.check.bounded import bounded_until, cumulative_reward
+from ridegen.check.bounded import bounded_until, cumulative_reward, delayed_until
 from ridegen.check.checker import Options, check_property
+from ridegen.check.iterate import Precision
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 from ridegen.pctl import parse_property_text
@@ -139,3 +141,25 @@ def test_exact_step_bounds_need_exact_probabilities() -> None:
         bounded_until(mdp, np.ones(2, dtype=bool), goal, 3, True, exact=True)
     result = bounded_until(mdp, np.ones(2, dtype=bool), goal, 3, True)
     assert result.exact_values is None and result.precision.kind == "sound"
+
+
+def test_a_lower_bound_carries_the_whole_error_of_the_until_after_it() -> None:
+    """delayed_until's first step reads the until's values everywhere, the states outside
+    phi too (which then rest at 0): the until's error reaches it through all of its mass, not
+    only through the two thirds that stay in phi. Here the until's values are off by up to
+    1e-3, so x_1(s0) = 2 x(s0)/3 + x(s1)/3 may be too; later steps keep two thirds of it."""
+    mdp = thirds()
+    phi = np.array([True, False])
+    later = SimpleNamespace(
+        values=np.array([0.5, 0.9]),
+        exact_values=None,
+        precision=Precision("sound", 1e-3, "given"),
+        stats={},
+    )
+    for low, carried in ((1, 1e-3), (2, 1e-3 * 2 / 3), (4, 1e-3 * 8 / 27)):
+        result = delayed_until(mdp, phi, low, later, True, exact=False)
+        assert result.precision.bound is not None
+        assert carried <= result.precision.bound <= carried * (1 + 1e-9) + 1e-15, low
+    expected = Fraction(2, 3) * Fraction(0.5) + Fraction(1, 3) * Fraction(0.9)
+    assert abs(Fraction(delayed_until(mdp, phi, 1, later, True, exact=False).values[0])
+               - expected) <= 1e-16  # fmt: skip

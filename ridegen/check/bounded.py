@@ -266,7 +266,11 @@ def floating_induction(induction: Induction) -> BoundedResult:
     first = np.full(mdp.n_states, -1, dtype=np.int64)
     fixed_after: int | None = None
     progress = exact_solver.Progress(True, "backward induction in floating point")
+    # Where the states that do not step rest at other values than x_0's (a lower bound's
+    # first steps), x_0's error reaches the first step through all of its mass.
+    first_carry = kept if induction.resting is None else 1.0
     for step in range(steps):
+        carry = first_carry if step == 0 else kept
         progress.report(f"step {step + 1} of {steps}")
         q = constants + mdp.matrix @ x
         best = choices_of_states.reduce(reduce, q)
@@ -276,13 +280,16 @@ def floating_induction(induction: Induction) -> BoundedResult:
         last = step == steps - 1 or np.array_equal(following, x)
         x = following
         if last:  # this step and every one after it repeat this rounding
-            error = _after(error, step_error, kept, steps - step)
+            if carry != kept:
+                error = _after(carry * error + step_error, step_error, kept, steps - step - 1)
+            else:
+                error = _after(error, step_error, kept, steps - step)
             attaining = first_in_groups(q == best[mdp.choice_state], mdp.choice_start)
             first = np.where(stepping, attaining, -1)
             if step < steps - 1:
                 fixed_after = step
             break
-        error = kept * error + step_error
+        error = carry * error + step_error
     statement = f"{_count(steps)} in floating point{_fixed(fixed_after)}"
     statement += (
         f"; error <= {error:.1e} (each step's rounding and the doubles' distance from the "
