@@ -370,20 +370,32 @@ def test_json_and_strategy_of_weak_until(tmp_path: Path) -> None:
     assert len(lines) == 2  # the two maybe states choose; the settled ones do not
 
 
-def test_next_reports_its_one_choice() -> None:
-    out = CliRunner().invoke(cli, ["check", str(FIG3), "--prop", 'Pmax=? [ X "is_R2" ]'])
+@pytest.mark.parametrize(
+    ("prop", "lines"),
+    [
+        (
+            'Pmax=? [ X "is_R2" ]',
+            [
+                "Note: next: only the choice made now counts; it is reported",
+                "value = maximal probability that the next state satisfies it",
+                "  q1     a3      0.560000",
+            ],
+        ),
+        (
+            'Pmax=? [ F>=2 "is_R2" ]',
+            [
+                "Method: backward induction over 2 steps, after lp",
+                "Result: 0.56 (exact: 14/25)",
+                "value = maximal probability from step 2 on",
+            ],
+        ),
+    ],
+)
+def test_next_and_lower_bounds_report_their_first_choice(prop: str, lines: list[str]) -> None:
+    out = CliRunner().invoke(cli, ["check", str(FIG3), "--prop", prop])
     assert out.exit_code == 0, out.output
-    assert "Note: next: only the choice made now counts; it is reported" in out.output
-    assert "value = maximal probability that the next state satisfies it" in out.output
-    assert "  q1     a3      0.560000" in out.output
-
-
-def test_lower_bound_report() -> None:
-    out = CliRunner().invoke(cli, ["check", str(FIG3), "--prop", 'Pmax=? [ F>=2 "is_R2" ]'])
-    assert out.exit_code == 0, out.output
-    assert "Method: backward induction over 2 steps, after lp" in out.output
-    assert "Result: 0.56 (exact: 14/25)" in out.output
-    assert "value = maximal probability from step 2 on" in out.output
+    for line in lines:
+        assert line in out.output, out.output
 
 
 def test_a_prism_strategy_for_weak_until_is_judged_by_the_property_s_values(
@@ -394,7 +406,6 @@ def test_a_prism_strategy_for_weak_until_is_judged_by_the_property_s_values(
     props, log = tmp_path / "w.props", tmp_path / "w.log"
     props.write_text('"w": Pmin=? [ !"is_R3" W "is_R2" ];\n')
     log.write_text("Result: 0.5555555555555556 (exact floating point)\n")
-    runner = CliRunner()
     for action, verdict, shown in (
         ("a2", "agree", None),
         ("a3", "DIFFER", "PRISM a3, ridegen a2; value under PRISM's 0.56, optimum "
@@ -404,12 +415,17 @@ def test_a_prism_strategy_for_weak_until_is_judged_by_the_property_s_values(
     ):  # fmt: skip
         strategy = tmp_path / f"{action}.strat"
         strategy.write_text(f"(0)=a1\n(1)={action}\n")
-        out = runner.invoke(cli, ["diff", str(FIG3), str(props), str(log), "--strategy",
-                                  str(strategy)])  # fmt: skip
-        assert out.exit_code == (0 if verdict == "agree" else 1), out.output
-        assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
+        output = judged_strategy([FIG3, props, log], strategy, verdict)
         if shown is not None:
-            assert shown in out.output, out.output
+            assert shown in output, output
+
+
+def judged_strategy(files: list[Path], strategy: Path, verdict: str) -> str:
+    """``ridegen diff MODEL PROPS LOG --strategy``'s output, which must reach ``verdict``."""
+    out = CliRunner().invoke(cli, ["diff", *map(str, files), "--strategy", str(strategy)])
+    assert out.exit_code == (0 if verdict == "agree" else 1), out.output
+    assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
+    return out.output
 
 
 def test_ride_exported_and_checked_like_storm(tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ from generators import random_prism_model
 from references import storm_values_by_valuation, valuation_key
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
+from test_temporal import judged_strategy
 
 from ridegen.check.checker import Options, PropertyResult, check_property
 from ridegen.check.rewards import choice_rewards
@@ -192,12 +193,8 @@ def test_a_prism_strategy_for_a_total_reward_is_judged_by_its_chain(tmp_path: Pa
     path.write_text(HAND)
     props.write_text('"t": R{"r"}max=? [ C ];\n')
     log.write_text("Result: 2.5 (exact floating point)\n")
-    runner = CliRunner()
     for action, verdict in (("d", "agree"), ("c", "DIFFER")):
         strategy = tmp_path / f"{action}.strat"
         strategy.write_text(f"(0)=a\n(1)={action}\n(2)=e\n(3)=f\n(4)=g\n")
-        out = runner.invoke(cli, ["diff", str(path), str(props), str(log), "--strategy",
-                                  str(strategy)])  # fmt: skip
-        assert out.exit_code == (0 if verdict == "agree" else 1), out.output
-        assert f"Values of PRISM's strategy and ridegen's optimum {verdict}" in out.output
-    assert "(x=1): PRISM c, ridegen d; value under PRISM's 2.0, optimum 3.0" in out.output
+        output = judged_strategy([path, props, log], strategy, verdict)
+    assert "(x=1): PRISM c, ridegen d; value under PRISM's 2.0, optimum 3.0" in output
