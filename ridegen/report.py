@@ -22,7 +22,7 @@ from ridegen.check.graph import backward_reachable, concatenated_ranges
 from ridegen.files import comment_text
 from ridegen.mdp import MDP
 from ridegen.numbers import decimal_text
-from ridegen.pctl import Cumulative, Instantaneous, Next, Total, Until
+from ridegen.pctl import Cumulative, Instantaneous, LongRun, Next, Total, Until
 from ridegen.prism import Model
 
 POLICY_ROWS_ALL = 100
@@ -350,6 +350,8 @@ def _quantity(result: PropertyResult) -> str:
         return "probability that the next state satisfies it"
     if isinstance(path, Total):
         return "expected total reward"
+    if isinstance(path, LongRun):
+        return "long-run average reward"
     return "expected reward" if result.prop.kind == "reward" else "probability"
 
 
@@ -471,6 +473,8 @@ def value_meaning(result: PropertyResult) -> str:
         return f"{optimal} {_quantity(result)}"
     if result.reward is not None and isinstance(result.prop.path, Total):
         return "expected total reward under it"
+    if result.reward is not None and isinstance(result.prop.path, LongRun):
+        return "long-run average reward under it"
     if result.reward is not None:
         return "expected reward until the target under it"
     return "probability under it"
@@ -705,7 +709,7 @@ def precomputation(result: PropertyResult) -> dict[str, int]:
                 "maybe": int(reach.maybe.sum())}  # fmt: skip
     assert result.reward is not None
     reward = result.reward
-    settled = "staying" if isinstance(result.prop.path, Total) else "target"
+    settled = "staying" if isinstance(result.prop.path, Total | LongRun) else "target"
     sizes = {settled: int(reward.target.sum()), "inf": int(reward.infinite.sum()),
              "maybe": int(reward.maybe.sum())}  # fmt: skip
     if reward.zero is not None and reward.zero.any():

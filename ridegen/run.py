@@ -21,7 +21,7 @@ from ridegen.check.checker import Options, PropertyResult, check_properties
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import check_writable, read_source, write_text_atomic
 from ridegen.mdp import MDP
-from ridegen.pctl import Property, Total, parse_properties, property_constant_names
+from ridegen.pctl import LongRun, Property, Total, parse_properties, property_constant_names
 from ridegen.pctl.properties import settled_states
 from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, ast, load_model
 from ridegen.prism.ast import Expr
@@ -635,6 +635,7 @@ def diff_strategy(
     induced Markov chain is solved and its values compared with ridegen's optimum, state by
     state. Different actions are fine where they attain the same value (ties).
     """
+    from ridegen.check.average import policy_long_run_values
     from ridegen.check.policy import policy_values
     from ridegen.check.rewards import choice_rewards, policy_reward_values
     from ridegen.check.total import policy_total_values
@@ -716,6 +717,8 @@ def diff_strategy(
         # total rewards, by reaching a rewarding end of the chain).
         if isinstance(prop.path, Total):
             theirs = policy_total_values(mdp, state_rewards, action_rewards, policy)
+        elif isinstance(prop.path, LongRun):
+            theirs = policy_long_run_values(mdp, state_rewards, action_rewards, policy)
         else:
             assert prop.right_states is not None
             theirs = policy_reward_values(

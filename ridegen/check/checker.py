@@ -18,6 +18,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ridegen.check.average import long_run_reward
 from ridegen.check.bounded import (
     BoundedResult,
     bounded_until,
@@ -32,7 +33,7 @@ from ridegen.check.rewards import RewardResult, reachability_reward, refuse_nega
 from ridegen.check.total import total_reward
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
-from ridegen.pctl import Cumulative, Instantaneous, Next, Property, Until
+from ridegen.pctl import Cumulative, Instantaneous, LongRun, Next, Property, Until
 from ridegen.prism.ast import LocatedError
 from ridegen.prism.parser import located
 
@@ -293,6 +294,15 @@ def _solve_reward(mdp: MDP, prop: Property, options: Options, outcome: PropertyR
             mdp, state_rewards, path.step, maximize, options.exact
         )
         _take_bounded(outcome, _first_choice(path.step))
+    elif isinstance(path, LongRun):
+        if options.exact:
+            raise RidegenError(
+                f"long-run averages ({prop.text}) are computed in floating point only",
+                hint="drop --exact for this property",
+            )
+        outcome.reward = long_run_reward(mdp, state_rewards, action_rewards, maximize)
+        outcome.values = outcome.reward.values
+        _note_exact_values(outcome.reward.stats, outcome)
     else:
         outcome.reward = total_reward(mdp, state_rewards, action_rewards, maximize, options.exact)
         outcome.values = outcome.reward.values

@@ -7,6 +7,7 @@ already evaluated to boolean arrays over the model's states.
 from ridegen.pctl.properties import (
     Cumulative,
     Instantaneous,
+    LongRun,
     Next,
     Path,
     Property,
@@ -21,6 +22,7 @@ from ridegen.pctl.properties import (
 __all__ = [
     "Cumulative",
     "Instantaneous",
+    "LongRun",
     "Next",
     "Path",
     "Property",

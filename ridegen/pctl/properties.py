@@ -84,7 +84,12 @@ class Total:
     """``R[ C ]``: the total reward accumulated along the whole path."""
 
 
-Path = Until | Next | Cumulative | Instantaneous | Total
+@dataclass(frozen=True)
+class LongRun:
+    """``R[ S ]``: the reward per step in the long run (PRISM's steady-state reward)."""
+
+
+Path = Until | Next | Cumulative | Instantaneous | Total | LongRun
 
 
 @dataclass(eq=False)
@@ -127,10 +132,10 @@ class Property:
 
     @property
     def has_policy(self) -> bool:
-        """Whether its answer comes with a stationary policy: unbounded until, reachability
-        and total rewards do; step bounds (a policy per step) do not."""
+        """Whether its answer comes with a stationary policy: unbounded until, reachability,
+        total and long-run rewards do; step bounds (a policy per step) do not."""
         path = self.path
-        if isinstance(path, Total):
+        if isinstance(path, Total | LongRun):
             return True
         return isinstance(path, Until) and path.step_bound is None and path.low == 0
 
@@ -435,12 +440,8 @@ class _Resolver:
         contents = op.path
         if isinstance(contents, ast.RewardPath):
             if contents.kind == "S":
-                raise LocatedError.at(
-                    contents,
-                    "long-run average rewards (R[ S ]) are not supported",
-                    "use R[ F ... ] or R[ C<=k ]",
-                )
-            if contents.kind == "I":
+                path = LongRun()
+            elif contents.kind == "I":
                 assert contents.bound is not None
                 path = Instantaneous(self._steps(contents.bound, "I="))
             elif contents.bound is None:
