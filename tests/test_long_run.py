@@ -15,17 +15,13 @@ from generators import random_reward_model
 from references import storm_values_by_valuation, valuation_key
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
-from test_temporal import judged_strategy
-from test_total import sparse_reward_model
+from test_temporal import checked, judged_strategy
+from test_total import sparse_reward_model, with_rewards
 
-from ridegen.check.checker import Options, PropertyResult, check_property
-from ridegen.check.rewards import choice_rewards
 from ridegen.cli import cli
 from ridegen.files import read_source
 from ridegen.mdp import MDP
-from ridegen.pctl import parse_property_text
 from ridegen.prism import load_model
-from ridegen.prism.model import Model
 
 MODELS = 40
 EXACT_STATES = 120
@@ -66,23 +62,14 @@ def chain_long_run(mdp: MDP, policy: np.ndarray, rewards: np.ndarray) -> np.ndar
     return values
 
 
-def checked(model: Model, text: str) -> PropertyResult:
-    [prop] = parse_property_text(text, model)
-    result = check_property(prop, Options())
-    assert result.error is None, (text, result.error)
-    return result
-
-
 @pytest.mark.parametrize("seed", range(MODELS))
 def test_long_run_rewards_against_storm_and_their_chains(seed: int, tmp_path: Path) -> None:
     rng = random.Random(9100 + seed)
     path = tmp_path / f"s{seed}.nm"
-    path.write_text(sparse_reward_model(rng) if seed % 2 else random_reward_model(rng))
-    model = load_model(read_source(path))
+    text = sparse_reward_model(rng) if seed % 2 else random_reward_model(rng)
+    model, _, _, rewards = with_rewards(path, text)
     mdp = model.mdp
     names = [v.name for v in mdp.variables]
-    state_rewards, action_rewards = model.rewards["r"]
-    rewards = choice_rewards(mdp, state_rewards, action_rewards)
     for optimum in ("max", "min"):
         text = f'R{{"r"}}{optimum}=? [ S ]'
         result = checked(model, text)

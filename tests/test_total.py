@@ -15,15 +15,13 @@ from generators import random_prism_model
 from references import storm_values_by_valuation, valuation_key
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
-from test_temporal import judged_strategy
+from test_temporal import checked, judged_strategy
 
-from ridegen.check.checker import Options, PropertyResult, check_property
 from ridegen.check.rewards import choice_rewards
 from ridegen.check.total import policy_total_values
 from ridegen.cli import cli
 from ridegen.files import read_source
 from ridegen.mdp import MDP
-from ridegen.pctl import parse_property_text
 from ridegen.prism import load_model
 from ridegen.prism.model import Model
 
@@ -90,23 +88,23 @@ def chain_total(mdp: MDP, policy: np.ndarray, rewards: np.ndarray) -> np.ndarray
     return values
 
 
-def checked(model: Model, text: str) -> PropertyResult:
-    [prop] = parse_property_text(text, model)
-    result = check_property(prop, Options())
-    assert result.error is None, (text, result.error)
-    return result
+def with_rewards(path: Path, text: str) -> tuple[Model, np.ndarray, np.ndarray, np.ndarray]:
+    """The model of ``text`` (written to ``path``, for Storm), its reward structure "r" (state
+    and action rewards) and the rewards of its choices."""
+    path.write_text(text)
+    model = load_model(read_source(path))
+    state_rewards, action_rewards = model.rewards["r"]
+    return model, state_rewards, action_rewards, choice_rewards(model.mdp, state_rewards,
+                                                                action_rewards)  # fmt: skip
 
 
 @pytest.mark.parametrize("seed", range(MODELS))
 def test_total_rewards_against_storm_and_their_chains(seed: int, tmp_path: Path) -> None:
     rng = random.Random(8100 + seed)
     path = tmp_path / f"t{seed}.nm"
-    path.write_text(sparse_reward_model(rng))
-    model = load_model(read_source(path))
+    model, state_rewards, action_rewards, rewards = with_rewards(path, sparse_reward_model(rng))
     mdp = model.mdp
     names = [v.name for v in mdp.variables]
-    state_rewards, action_rewards = model.rewards["r"]
-    rewards = choice_rewards(mdp, state_rewards, action_rewards)
     for optimum in ("max", "min"):
         text = f'R{{"r"}}{optimum}=? [ C ]'
         result = checked(model, text)
