@@ -13,12 +13,15 @@ is at best (or at worst) the component's optimal gain. As in PRISM and Storm:
    by which any choice inside the component beats it, ``r + P h - h - g``: no policy's gain
    exceeds g by more (the optimality equation), so the gain is certified within that amount
    (for Rmin, the amount by which any choice undercuts it);
-3. the values: the reachability reward of stopping, on the model where each component's states
-   lead to one of them, which may stop (reward: the gain) or leave (:mod:`ridegen.check.total`);
-   every policy stops there surely. Its policy, lifted, stays in the kept class where it stops.
+3. the component to end in: on the model where each component's states lead to one of them,
+   which may stop or leave (:mod:`ridegen.check.total`; every policy stops there surely),
+   stopping wins with the gain's share of the largest (Rmin: loses with it), so the value is
+   the largest gain times Pmax of winning (Rmin: times 1 - Pmax), which policy iteration on the
+   end components' quotient certifies. Its policy, lifted, stays in the kept class where it
+   stops.
 
 The values are floating point: the gains come from the LP and their certificate, and the bound
-stated adds the gains' distance from the optimum to the error of the last step.
+stated adds the gains' distance from the optimum to Pmax's, scaled.
 """
 
 from __future__ import annotations
