@@ -37,7 +37,7 @@ from ridegen.check.iterate import Precision
 from ridegen.check.policy import MaybeSystem, attractor, end_components, maybe_system
 from ridegen.check.reach import until
 from ridegen.check.rewards import RewardResult, choice_rewards
-from ridegen.check.total import _internal, _lifted_policy, _mask, _restricted, _stopping_model
+from ridegen.check.total import internal_choices, lifted_policy, restricted_model, stopping_model
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 
@@ -54,7 +54,7 @@ def long_run_reward(
     n = mdp.n_states
     system = maybe_system(mdp, np.zeros(n, dtype=bool), np.ones(n, dtype=bool))
     component = end_components(system)
-    internal = _internal(mdp, component)
+    internal = internal_choices(mdp, component)
     n_components = int(component.max(initial=-1)) + 1
     rows, bound_gain, bias = _frequencies(mdp, component, internal, rewards, n_components,
                                           maximize)  # fmt: skip
@@ -62,7 +62,7 @@ def long_run_reward(
     gain = _gains(mdp, component, rewards, staying, n_components)
     certified = _certified(mdp, component, internal, rewards, gain, bound_gain, bias, maximize)
     nowhere = np.zeros(n, dtype=bool)
-    quotient, row_origin, stops = _stopping_model(mdp, component, internal, nowhere)
+    quotient, row_origin, stops = stopping_model(mdp, component, internal, nowhere)
     heads = np.flatnonzero(stops >= 0)
     scale = float(gain.max(initial=0.0))
     # Rmax: win with the gain's share of the largest; Rmin: with the rest of it, so that both
@@ -73,7 +73,7 @@ def long_run_reward(
     solved = until(duel, everywhere, win, True, exact=False)
     values = scale * (solved.values[:n] if maximize else 1.0 - solved.values[:n])
     chosen = solved.policy[:n]
-    policy = _lifted_policy(mdp, system, component, internal, row_origin, chosen, stops)
+    policy = lifted_policy(mdp, system, component, internal, row_origin, chosen, stops)
     # where a component's head stops, its states follow the kept class (not any staying choice)
     stopped = np.zeros(n_components, dtype=bool)
     stopped[component[heads[chosen[heads] == stops[heads]]]] = True
@@ -211,7 +211,9 @@ def _frequencies(
     best = np.full(n, -1.0)
     np.maximum.at(best, owner, x)
     take = (x > 0) & (x == best[owner])
-    policy_rows = first_in_groups(_mask(mdp.n_choices, choices[take]), mdp.choice_start)
+    taking = np.zeros(mdp.n_choices, dtype=bool)
+    taking[choices[take]] = True
+    policy_rows = first_in_groups(taking, mdp.choice_start)
     taken = best > 0
     policy[taken] = policy_rows[taken]
     return policy, bound_gain, bias
@@ -324,5 +326,5 @@ def policy_long_run_values(
     """The long-run average reward of each state in the policy's induced Markov chain (every
     state needs one of its own choices): the same analysis, of the model that offers only the
     policy's choices."""
-    chain = _restricted(mdp, policy)
+    chain = restricted_model(mdp, policy)
     return long_run_reward(chain, state_rewards, action_rewards[policy], True).values

@@ -51,14 +51,14 @@ def total_reward(
         component = end_components(replace(system, closed=system.closed & free))
         settled = component >= 0
         result = reachability_reward(mdp, state_rewards, action_rewards, settled, False, exact)
-        staying = first_in_groups(_internal(mdp, component) & free, mdp.choice_start)
+        staying = first_in_groups(internal_choices(mdp, component) & free, mdp.choice_start)
         result.policy[settled] = staying[settled]
         result.method = f"{result.method}, until the end components of reward 0"
         return result
     component = end_components(system)
-    internal = _internal(mdp, component)
+    internal = internal_choices(mdp, component)
     infinite, infinite_policy = _infinite(mdp, component, internal & (rewards > 0))
-    quotient, row_origin, stops = _stopping_model(mdp, component, internal, infinite)
+    quotient, row_origin, stops = stopping_model(mdp, component, internal, infinite)
     quotient_rewards = np.where(row_origin >= 0, rewards[np.maximum(row_origin, 0)], 0.0)
     stop_state = np.zeros(quotient.n_states, dtype=bool)
     stop_state[-1] = True
@@ -73,7 +73,7 @@ def total_reward(
             float("inf") if infinite[s] else v for s, v in enumerate(solved.exact_values[:n])
         ]
     chosen = solved.policy[:n]
-    policy = _lifted_policy(mdp, system, component, internal, row_origin, chosen, stops)
+    policy = lifted_policy(mdp, system, component, internal, row_origin, chosen, stops)
     policy[infinite] = infinite_policy[infinite]
     kept = (component >= 0) & ~infinite
     stats = dict(solved.stats)
@@ -92,7 +92,7 @@ def total_reward(
     )
 
 
-def _internal(mdp: MDP, component: np.ndarray) -> np.ndarray:
+def internal_choices(mdp: MDP, component: np.ndarray) -> np.ndarray:
     """The choices of end-component states whose successors all lie in that component."""
     own = component[mdp.choice_state]
     entry_choice = np.repeat(np.arange(mdp.n_choices), np.diff(mdp.transition_start))
@@ -115,7 +115,7 @@ def _infinite(
         return np.zeros(n, dtype=bool), policy
     infinite = backward_reachable(mdp, np.ones(n, dtype=bool), looping)
     system = maybe_system(mdp, np.zeros(n, dtype=bool), np.ones(n, dtype=bool))
-    internal = _internal(mdp, component)
+    internal = internal_choices(mdp, component)
     # one rewarding choice per marked component, at the first state that has one
     first = first_in_groups(rewarding, mdp.choice_start)
     holders = np.flatnonzero(first >= 0)
@@ -130,7 +130,7 @@ def _infinite(
     return infinite, policy
 
 
-def _stopping_model(
+def stopping_model(
     mdp: MDP, component: np.ndarray, internal: np.ndarray, infinite: np.ndarray
 ) -> tuple[MDP, np.ndarray, np.ndarray]:
     """The model of the module docstring, with one extra state (the last), ``stop``; and per
@@ -211,7 +211,7 @@ def _stopping_model(
     return quotient, origin, stops
 
 
-def _lifted_policy(
+def lifted_policy(
     mdp: MDP,
     system: MaybeSystem,
     component: np.ndarray,
@@ -268,11 +268,11 @@ def policy_total_values(
         (policy >= 0) & (mdp.choice_state[np.maximum(policy, 0)] == np.arange(mdp.n_states))
     ).all():
         raise ValueError("the policy must choose one of each state's own choices")
-    chain = _restricted(mdp, policy)
+    chain = restricted_model(mdp, policy)
     return total_reward(chain, state_rewards, action_rewards[policy], True, exact=False).values
 
 
-def _restricted(mdp: MDP, policy: np.ndarray) -> MDP:
+def restricted_model(mdp: MDP, policy: np.ndarray) -> MDP:
     """The model with only the chosen choice of each state."""
     lengths = np.diff(mdp.transition_start)[policy]
     transition_start = np.zeros(mdp.n_states + 1, dtype=np.int64)
