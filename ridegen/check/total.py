@@ -57,7 +57,7 @@ def total_reward(
         return result
     component = end_components(system)
     internal = internal_choices(mdp, component)
-    infinite, infinite_policy = _infinite(mdp, component, internal & (rewards > 0))
+    infinite, infinite_policy = _infinite(mdp, system, component, internal, rewards > 0)
     quotient, row_origin, stops = stopping_model(mdp, component, internal, infinite)
     quotient_rewards = np.where(row_origin >= 0, rewards[np.maximum(row_origin, 0)], 0.0)
     stop_state = np.zeros(quotient.n_states, dtype=bool)
@@ -102,20 +102,24 @@ def internal_choices(mdp: MDP, component: np.ndarray) -> np.ndarray:
 
 
 def _infinite(
-    mdp: MDP, component: np.ndarray, rewarding: np.ndarray
+    mdp: MDP,
+    system: MaybeSystem,
+    component: np.ndarray,
+    internal: np.ndarray,
+    positive: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where Rmax [ C ] is infinite, and a policy attaining infinity there (-1 elsewhere):
     in the components with a rewarding choice that stays inside, move to its state and take
-    it; from the states that can reach them, move towards them."""
+    it; from the states that can reach them, move towards them. ``system`` holds every state;
+    ``positive`` marks the choices of positive reward."""
     n = mdp.n_states
+    rewarding = internal & positive
     policy = np.full(n, -1, dtype=np.int64)
     marked = np.unique(component[mdp.choice_state[rewarding]])
     looping = np.isin(component, marked) & (component >= 0)
     if not looping.any():
         return np.zeros(n, dtype=bool), policy
     infinite = backward_reachable(mdp, np.ones(n, dtype=bool), looping)
-    system = maybe_system(mdp, np.zeros(n, dtype=bool), np.ones(n, dtype=bool))
-    internal = internal_choices(mdp, component)
     # one rewarding choice per marked component, at the first state that has one
     first = first_in_groups(rewarding, mdp.choice_start)
     holders = np.flatnonzero(first >= 0)
