@@ -80,6 +80,12 @@ def format_result_value(result: PropertyResult) -> str:
     value = result.result
     if value is None:
         return "none"
+    if isinstance(value, bool) and result.multi is not None:
+        if result.prop.path.query is not None:  # type: ignore[union-attr]
+            return "false (no policy meets every bound)"
+        return str(value).lower() + (
+            " (a policy meets every bound)" if value else " (no policy meets every bound)"
+        )
     if isinstance(value, bool) and result.decided_by is not None:
         return str(value).lower()
     if isinstance(value, bool):
@@ -510,11 +516,85 @@ def _text_lines(
             yield f"Method: {result.bounded.method}; {result.bounded.precision}"
         elif result.decided_by is not None:
             yield f"Method: state formula; {result.decided_by}"
+        elif result.multi is not None:
+            yield f"Method: multi-objective lp; {result.multi.precision}"
         for note in result.notes:
             yield f"Note: {note}"
         yield from filter_lines(result)
+        yield from multi_objective_lines(result)
         yield f"Result: {format_result_value(result)}"
         yield from _policy_lines(result, policy_mode)
+        yield from _multi_policy_lines(result, policy_mode)
+
+
+def multi_objective_lines(result: PropertyResult) -> Iterator[str]:
+    """Each objective of multi(...) under the returned policy, beside the LP's value."""
+    answer = result.multi
+    if answer is None or not answer.feasible:
+        return
+    for i, objective in enumerate(answer.objectives, start=1):
+        met = "" if objective.meets is None else ("; met" if objective.meets else "; NOT met")
+        yield (
+            f"Objective {i}: {objective.text}: {format_float(objective.value)} under the "
+            f"returned policy (error <= {objective.error:.1e}; the LP's: "
+            f"{format_float(objective.lp_value)}){met}"
+        )
+
+
+def multi_policy_rows(result: PropertyResult, states: np.ndarray) -> list[tuple[str, str]]:
+    """The randomised policy of multi(...) in ``states``: each state's name and what it does
+    (its choices with their probabilities, and stopping for good)."""
+    answer = result.multi
+    assert answer is not None
+    mdp = answer.product.model.mdp
+    labels = [a or "(unlabelled)" for a in mdp.actions]
+    rows = []
+    for state in states.tolist():
+        first, last = int(mdp.choice_start[state]), int(mdp.choice_start[state + 1])
+        parts = [
+            f"{labels[mdp.choice_action[c]]} {_fixed(answer.choice_probability[c])}"
+            for c in range(first, last)
+            if answer.choice_probability[c] > 0
+        ]
+        stop = float(answer.stop_probability[state])
+        if stop > 0:
+            staying = labels[mdp.choice_action[answer.staying[state]]]
+            parts.append(f"stop {_fixed(stop)} (then {staying} for good)")
+        rows.append((mdp.state_name(state), ", ".join(parts) or "-"))
+    return rows
+
+
+def _multi_policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
+    answer = result.multi
+    if policy_mode == "none" or answer is None or not answer.feasible:
+        return
+    mdp = answer.product.model.mdp
+    done = answer.product.automaton.accepting[answer.product.automaton_state]
+    listed = np.flatnonzero(answer.reachable & ~done)
+    scope = "the product's states the policy reaches from the initial state, where it decides"
+    if policy_mode == "all":
+        listed = np.flatnonzero(~done)
+        scope = "every product state where it decides"
+    omitted = max(0, len(listed) - POLICY_ROWS_MAX)
+    rows = multi_policy_rows(result, listed[:POLICY_ROWS_MAX])
+    yield ""
+    yield (
+        f"Policy (randomised, on the product: {scope}; each choice with its probability, "
+        "and stopping for good where the automata's verdicts can no longer change):"
+    )
+    width = max([len("state"), *(len(name) for name, _ in rows)])
+    yield f"  {'state':<{width}}  choices"
+    for name, does in rows:
+        yield f"  {name:<{width}}  {does}"
+    if omitted:
+        yield f"  ... {omitted} more rows (--json has all of them)"
+    if not len(listed):
+        yield f"  (none: the initial state {mdp.state_name(mdp.initial_state)} decides it)"
+        return
+    variable = automaton_variable(mdp)
+    memories = np.unique(answer.product.automaton_state[listed[:POLICY_ROWS_MAX]])
+    legend = "; ".join(f"{variable}={q}: {answer.verdicts[q]}" for q in memories.tolist())
+    yield f"  (the objectives' verdicts so far: {legend})"
 
 
 def _policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
@@ -725,6 +805,9 @@ def _json_property(result: PropertyResult, names: list[str]) -> dict:
     if result.error is not None:
         entry["error"] = result.error.message
         return entry
+    if result.multi is not None:
+        entry.update(_json_multi(result))
+        return entry
     if result.filtered is not None:  # over the model's states, also for an LTL formula
         entry["filter"] = _json_filter(result, names)
     if prop.product_of is not None:
@@ -787,6 +870,65 @@ def _json_property(result: PropertyResult, names: list[str]) -> dict:
         if failing is not None:
             entry["failure_route"] = [prop.model.mdp.state_name(s) for s in failing[0]]  # type: ignore[union-attr]
             entry["failure_route_probability"] = failing[1]
+    return entry
+
+
+def _json_multi(result: PropertyResult) -> dict:
+    """multi(...): the result, each objective under the policy, the product, and the
+    randomised policy in every product state where it decides."""
+    answer = result.multi
+    assert answer is not None
+    found = answer.product
+    mdp = found.model.mdp
+    entry: dict = {
+        "result": answer.result if isinstance(answer.result, bool) else json_number(answer.result),
+        "feasible": answer.feasible,
+        "method": "multi-objective lp",
+        "precision": precision_text(result),
+        "precision_kind": answer.precision.kind,
+        "precision_bound": answer.precision.bound,
+        "objectives": [
+            {
+                "text": o.text,
+                "value": json_number(o.value),
+                "error": o.error,
+                "lp_value": json_number(o.lp_value),
+                **({} if o.meets is None else {"met": o.meets}),
+            }
+            for o in answer.objectives
+        ],
+        "product": {
+            "states": mdp.n_states,
+            "choices": mdp.n_choices,
+            "transitions": mdp.n_transitions,
+            "automaton_states": found.automaton.n_states,
+            "initial_state": mdp.state_name(mdp.initial_state),
+        },
+        "stats": {k: v for k, v in answer.stats.items() if isinstance(v, int | float | str)},
+    }
+    if result.notes:
+        entry["notes"] = list(result.notes)
+    if answer.feasible:
+        done = found.automaton.accepting[found.automaton_state]
+        labels = [a or "(unlabelled)" for a in mdp.actions]
+        policy = []
+        for state in np.flatnonzero(~done).tolist():
+            first, last = int(mdp.choice_start[state]), int(mdp.choice_start[state + 1])
+            row: dict = {
+                "state": mdp.state_name(state),
+                "model_state": int(found.model_state[state]),
+                "reached": bool(answer.reachable[state]),
+                "choices": [
+                    {"action": labels[mdp.choice_action[c]],
+                     "probability": float(answer.choice_probability[c])}
+                    for c in range(first, last) if answer.choice_probability[c] > 0
+                ],
+            }  # fmt: skip
+            if answer.stop_probability[state] > 0:
+                row["stop"] = float(answer.stop_probability[state])
+                row["then"] = labels[mdp.choice_action[answer.staying[state]]]
+            policy.append(row)
+        entry["policy"] = policy
     return entry
 
 

@@ -21,7 +21,14 @@ from ridegen.check.checker import Options, PropertyResult, check_properties
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import check_writable, read_source, write_text_atomic
 from ridegen.mdp import MDP
-from ridegen.pctl import LongRun, Property, Total, parse_properties, property_constant_names
+from ridegen.pctl import (
+    LongRun,
+    Multi,
+    Property,
+    Total,
+    parse_properties,
+    property_constant_names,
+)
 from ridegen.pctl.properties import settled_states
 from ridegen.prism import COMMAND_LINE, DEFAULT_MAX_STATES, ConstantOrigin, Model, ast, load_model
 from ridegen.prism.ast import Expr
@@ -321,6 +328,11 @@ def _refuse_early(option: str, several: bool, chosen: list[Property]) -> None:
     if several:
         raise _one_run_error(option)
     found = sum(prop.has_policy for prop in chosen)
+    if found == 0 and any(isinstance(prop.path, Multi) for prop in chosen):
+        raise RidegenError(
+            f"{option} takes a deterministic policy; the policy of multi(...) is randomised",
+            hint="--json has it: each product state's choices with their probabilities",
+        )
     if found != 1:
         raise _one_property_error(option, found)
 

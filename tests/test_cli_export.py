@@ -203,6 +203,10 @@ def test_good_input_through_a_real_process() -> None:
         ("Pmax=? [ X (R&M) ]", 'Pmax=? [ X ("is_R"&"is_M") ]'),
         ('"goal": Pmax=? [ S U D ] // note', '"goal": Pmax=? [ "is_S" U "is_D" ] // note'),
         ('filter(max, Pmax=? [ F D ], "init")', 'filter(max, Pmax=? [ F "is_D" ], "init")'),
+        (
+            "multi(Pmax=? [ F D ], P>=0.5 [ !U U M ])",
+            'multi(Pmax=? [ F "is_D" ], P>=0.5 [ !"is_U" U "is_M" ])',
+        ),
         ('R{"time"}min=? [ F D ]', 'R{"time"}min=? [ F "is_D" ]'),
         ("Pmax=? [ true U<=5 D ]", 'Pmax=? [ true U<=5 "is_D" ]'),
         ("Pmax=? [ S W R ]", 'Pmax=? [ "is_S" W "is_R" ]'),

@@ -30,6 +30,7 @@ from ridegen.check.bounded import (
 from ridegen.check.filters import FilterResult, apply_filter
 from ridegen.check.iterate import Precision
 from ridegen.check.lp import TOWARDS_EXIT
+from ridegen.check.multi import MultiResult, multi_objective
 from ridegen.check.product import automaton_variable, product_property
 from ridegen.check.reach import ReachabilityResult, until
 from ridegen.check.rewards import RewardResult, reachability_reward, refuse_negative
@@ -42,6 +43,7 @@ from ridegen.pctl import (
     Instantaneous,
     LongRun,
     Ltl,
+    Multi,
     Next,
     Property,
     StateFormula,
@@ -86,6 +88,8 @@ class PropertyResult:
     """The result of PRISM's filter(...) around the property, which is then its result."""
     decided_by: Precision | None = None
     """For a state formula (no solve of its own): how its truths are known."""
+    multi: MultiResult | None = None
+    """For multi(...): its answer, on the product with every objective's automaton."""
 
     @property
     def initial_value(self) -> float | None:
@@ -126,6 +130,8 @@ class PropertyResult:
             return None
         if self.filtered is not None:
             return self.filtered.value
+        if self.multi is not None:
+            return self.multi.result
         initial = self.prop.model.mdp.initial_state
         if self.satisfied is not None:
             return bool(self.satisfied[initial])
@@ -146,6 +152,8 @@ class PropertyResult:
             return None
         if self.filtered is not None:
             return self.filtered.bound
+        if self.multi is not None and isinstance(self.multi.result, bool):
+            return None
         precision = self.precision
         return precision.bound if precision is not None else None
 
@@ -162,6 +170,8 @@ class PropertyResult:
     @property
     def precision(self) -> Precision | None:
         """What is claimed about the values, step-bounded or not."""
+        if self.multi is not None:
+            return self.multi.precision
         answered = self.solved if self.solved is not None else self.bounded
         return answered.precision if answered is not None else self.decided_by
 
@@ -179,6 +189,10 @@ def check_property(prop: Property, options: Options) -> PropertyResult:
     outcome = PropertyResult(prop)
     try:
         _check_nested(prop, options, outcome)
+        if isinstance(prop.path, Multi):
+            _multi(prop, options, outcome)
+            outcome.seconds = time.perf_counter() - clock
+            return outcome
         if isinstance(prop.path, Ltl):
             prop = outcome.prop = _on_product(prop, outcome)
         assert prop.model is not None
@@ -264,6 +278,27 @@ def _filter(outcome: PropertyResult, prop_filter: Filter) -> None:
         outcome.model_satisfied,
         precision.bound if precision is not None else None,
     )
+
+
+def _multi(prop: Property, options: Options, outcome: PropertyResult) -> None:
+    """multi(...): each objective's nested operators first, then the LP on the product."""
+    assert isinstance(prop.path, Multi) and prop.model is not None
+    for objective in prop.path.objectives:
+        _check_nested(objective, options, outcome)
+    if options.exact:
+        outcome.notes.append(
+            "multi: --exact does not apply; the linear program is solved in floating point"
+        )
+    answer = outcome.multi = multi_objective(prop)
+    mdp = answer.product.model.mdp
+    outcome.notes.append(
+        f"multi: checked on the product of the model's {prop.model.mdp.n_states} states with "
+        f"the objectives' automata side by side ({answer.product.automaton.n_states} joint "
+        f"states): {mdp.n_states} states, {mdp.n_choices} choices, {mdp.n_transitions} "
+        f"transitions; the policy's states are pairs of a model state and the automata's "
+        f"state {automaton_variable(mdp)}"
+    )
+    outcome.notes.extend(answer.notes)
 
 
 def _on_product(prop: Property, outcome: PropertyResult) -> Property:

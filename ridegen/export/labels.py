@@ -40,7 +40,7 @@ BINARY_TEMPORAL = frozenset({"U", "W", "R"})
 REWARD_PATHS = frozenset({"C", "I"})
 NEUTRAL_KEYWORDS = frozenset({"max", "min"})
 OPERAND_KEYWORDS = frozenset({"true", "false"})
-FUNCTIONS = frozenset({"floor", "ceil", "round", "pow", "mod", "log", "filter", "func"})
+FUNCTIONS = frozenset({"floor", "ceil", "round", "pow", "mod", "log", "filter", "func", "multi"})
 _COMPARISONS = frozenset({"<", "<=", ">", ">=", "="})
 _QUANTIFIER_FOLLOWERS = _COMPARISONS | {"[", "{"}
 _OPERAND_ENDS = frozenset({")", "]", "}"})

@@ -430,6 +430,31 @@ def automaton(
     return Automaton(delta, accepting, rejecting, 0)
 
 
+def joint_automaton(
+    automata: list[Automaton], letters: np.ndarray, limit: int = DEFAULT_AUTOMATON_LIMIT
+) -> tuple[Automaton, np.ndarray]:
+    """The automata run side by side, over joint letters (``letters[j, i]``: automaton i's
+    letter within joint letter j), breadth first from their starts: the joint automaton and,
+    per joint state, each automaton's state. A joint state is accepting (a sink, where the
+    product stops exploring) once every automaton has accepted or rejected."""
+    decided = [a.accepting | a.rejecting for a in automata]
+    table = letters.tolist()
+
+    def step(state: tuple[int, ...], j: int) -> tuple[int, ...]:
+        row = table[j]
+        return tuple(
+            int(a.delta[q, row[i]]) for i, (a, q) in enumerate(zip(automata, state, strict=True))
+        )
+
+    start = tuple(a.start for a in automata)
+    states, delta = _explore(start, step, len(table), limit)
+    parts = np.array(states, dtype=np.int64).reshape(len(states), len(automata))
+    done = np.ones(len(states), dtype=bool)
+    for i, d in enumerate(decided):
+        done &= d[parts[:, i]]
+    return Automaton(delta, done, np.zeros(len(states), dtype=bool), 0), parts
+
+
 def _explore(
     start: Hashable, step: Callable[[Any, int], Hashable], n_letters: int, limit: int
 ) -> tuple[list, np.ndarray]:

@@ -41,7 +41,7 @@ NUMERIC_FILTERS = ("min", "max", "argmin", "argmax", "sum", "avg", "range")
 TRUTH_FILTERS = ("count", "forall", "exists")
 """Filters over truths: PRISM refuses them on a numeric property."""
 
-Kind = TypingLiteral["query", "bound", "reward", "formula"]
+Kind = TypingLiteral["query", "bound", "reward", "formula", "multi"]
 Direction = TypingLiteral["max", "min"]
 _TRUE = ast.Literal(True, "true")
 
@@ -134,7 +134,18 @@ class StateFormula:
     formula: Expr
 
 
-Path = Until | Next | Cumulative | Instantaneous | Total | LongRun | Ltl | StateFormula
+@dataclass(frozen=True, eq=False)
+class Multi:
+    """PRISM's ``multi(...)``: the best probability of one objective (``query``, its index;
+    None for an achievability query, true or false) over the policies that meet every other
+    objective's bound (see :mod:`ridegen.check.multi`). Each objective is a P operator whose
+    path is co-safe or safe LTL (``F``, ``U``, ``G``, ``X`` and their combinations)."""
+
+    objectives: tuple[Property, ...]
+    query: int | None
+
+
+Path = Until | Next | Cumulative | Instantaneous | Total | LongRun | Ltl | StateFormula | Multi
 
 
 @dataclass(frozen=True, eq=False)
@@ -444,9 +455,17 @@ class _Resolver:
             return self._operator_property(expr, decl.value, common)
         if type(expr) is ast.FilterOp:
             return self._filter_property(expr, common)
+        if type(expr) is ast.MultiOp:
+            return self._multi_property(expr, common)
         for node in ex.postorder(expr):
             if type(node) is ast.Unsupported:
                 raise LocatedError.at(node, f"{node.what} is not supported", node.hint)
+            if type(node) is ast.MultiOp:
+                raise LocatedError.at(
+                    node,
+                    "multi(...) combined with other operators is not supported",
+                    "give each multi(...) as a property of its own",
+                )
             if type(node) is ast.FilterOp:
                 raise LocatedError.at(
                     node,
@@ -546,6 +565,76 @@ class _Resolver:
                                   e.hint) from None  # fmt: skip
         prop.filter = Filter(operator, states, text, initial)
         return prop
+
+    def _multi_property(self, node: ast.MultiOp, common: dict) -> Property:
+        """``multi(...)``: its objectives are P operators, each a property of its own (with
+        its nested operators), whose path is read as LTL; at most one is a query."""
+        objectives: list[Property] = []
+        query: int | None = None
+        for argument in node.objectives:
+            op = ex.strip_parens(argument)
+            if type(op) is ast.RewardOp:
+                raise LocatedError.at(
+                    op,
+                    "reward objectives in multi(...) are not supported",
+                    "multi(...) takes P operators: Pmax=? [ ... ], P>=p [ ... ], P<=p [ ... ]",
+                )
+            if type(op) is not ast.ProbabilityOp:
+                raise LocatedError.at(
+                    op,
+                    f"multi(...) takes P operators as objectives, found {ex.to_prism(op)}",
+                    'for example multi(Pmax=? [ F "goal" ], P>=0.99 [ G !"crash" ])',
+                )
+            if op.query is not None and op.query != "=":
+                if query is not None:
+                    raise LocatedError.at(
+                        op,
+                        "multi(...) with more than one query (a Pareto curve) is not supported",
+                        "keep one query, Pmax=? or Pmin=?, and give the others bounds",
+                    )
+                query = len(objectives)
+            if op.relation in (">", "<"):
+                raise LocatedError.at(
+                    op,
+                    f"the strict bound {op.relation} in multi(...) is not supported: the best "
+                    "policies may only reach the threshold, not pass it",
+                    f"write {op.relation}= instead",
+                )
+            text = ex.to_prism(op)
+            inner = {"name": None, "text": text, "line": op.line, "column": op.column,
+                     "source": self.source}  # fmt: skip
+            self._nesting.append({})
+            try:
+                kind, direction, bound = self._operator(op, "P", upper=Fraction(1))
+                path = self._ltl(ex.strip_parens(op.path))
+                if path.kind == "omega":
+                    raise LocatedError.at(
+                        op.path,
+                        f"the objective {text} of multi(...) is not co-safe or safe",
+                        "multi(...) takes paths whose truth a finite prefix decides (F, U, X) "
+                        "or whose failure one does (G, W, R), and their combinations",
+                    )
+            finally:
+                nested = self._nesting.pop()
+            objective = Property(**inner, kind=kind, direction=direction, bound=bound,
+                                 path=path, expression=op, model=self.model)  # fmt: skip
+            objective.nested = nested
+            objective.file_labels = self.labels
+            if not nested:
+                objective.settle({})
+            objectives.append(objective)
+        if len(objectives) < 2 and query is not None:
+            raise LocatedError.at(
+                node,
+                "multi(...) with a query alone is a property of its own",
+                f"write {objectives[0].text}",
+            )
+        if not objectives:
+            raise LocatedError.at(node, "multi(...) needs at least one objective")
+        direction = objectives[query].direction if query is not None else "max"
+        return Property(**common, kind="multi", direction=direction, bound=None,
+                        path=Multi(tuple(objectives), query), expression=node,
+                        model=self.model)  # fmt: skip
 
     def _operator_property(
         self, op: ast.ProbabilityOp | ast.RewardOp, expression: Expr, common: dict

@@ -165,6 +165,14 @@ class FilterOp(Expr):
 
 
 @dataclass(frozen=True, eq=False, slots=True)
+class MultiOp(Expr):
+    """``multi(objective, ...)``: PRISM's multi-objective query, each objective a P operator
+    (one of them may be a query, Pmax=? or Pmin=?; the others are bounds)."""
+
+    objectives: tuple[Expr, ...]
+
+
+@dataclass(frozen=True, eq=False, slots=True)
 class Unsupported(Expr):
     """A construct of the PRISM language that ridegen parses only to refuse it by name."""
 

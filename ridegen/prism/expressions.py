@@ -336,6 +336,8 @@ def _describe(node: Expr) -> str:
         return node.what
     if kind is ast.FilterOp:
         return "filter(...)"
+    if kind is ast.MultiOp:
+        return "multi(...)"
     if kind is ast.LabelRef:
         return f'the label "{node.name}"'
     return kind.__name__
@@ -355,6 +357,14 @@ def _check_node(node: Expr, context: str, labels: bool) -> None:
     kind = type(node)
     if kind is ast.Unsupported:
         raise LocatedError.at(node, f"{node.what} is not supported", node.hint)
+    if kind is ast.MultiOp:
+        if context == "in a model":
+            raise LocatedError.at(node, "multi(...) cannot be used in a model")
+        raise LocatedError.at(
+            node,
+            f"multi(...) cannot be used {context}: it must be a whole property",
+            'for example multi(Pmax=? [ F "goal" ], P>=0.99 [ G !"crash" ])',
+        )
     if kind is ast.FilterOp:
         if context == "in a model":
             raise LocatedError.at(node, "filter(...) cannot be used in a model")
@@ -887,6 +897,8 @@ def to_prism(root: Expr) -> str:
         elif kind is ast.FilterOp:
             states = "" if node.states is None else f", {text(node.states)}"
             out = f"filter({node.written}, {text(node.operand)}{states})"
+        elif kind is ast.MultiOp:
+            out = f"multi({', '.join(text(o) for o in node.objectives)})"
         elif kind is ast.Unsupported:
             out = f"<{node.what}>"
         else:

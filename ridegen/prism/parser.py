@@ -173,7 +173,7 @@ class _ToAst(Transformer):
             name_token, args = children[0], children[1]
         name = str(name_token)
         if name == "multi":
-            return ast.Unsupported("a multi-objective query (multi)", **_pos(name_token))
+            return ast.MultiOp(tuple(args), **_pos(name_token))
         return ast.Call(name, tuple(args), **_pos(name_token))
 
     def arguments(self, children: list[ast.Expr]) -> list[ast.Expr]:

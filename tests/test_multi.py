@@ -1,0 +1,358 @@
+"""multi(...): against Storm's multi-objective engine on generated models, against ridegen's
+own single-objective results where Storm has no multi-objective support (X, W, R, LTL, G<=k),
+the returned randomised policy's probabilities by an independent solve, and the report."""
+
+from __future__ import annotations
+
+import json
+import random
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import stormpy
+from conftest import MODELS, PROJECT, check_json, run
+from generators import random_prism_model
+
+from ridegen.check.checker import Options, PropertyResult, check_property
+from ridegen.files import read_source
+from ridegen.pctl import parse_property_text
+from ridegen.prism import load_model
+from ridegen.prism.model import Model
+
+ATOMS = ['"goal"', '"l0"', '"l1"', '!"l0"', '("l1" | "goal")']
+STORM_PATHS = ["F {a}", "{a} U {b}", "G {a}", "F<=3 {a}", "{a} U<=2 {b}", "G ({a} | {b})"]
+"""Paths Storm's multi-objective engine takes."""
+OTHER_PATHS = ["X {a}", "{a} W {b}", "{a} R {b}", "F ({a} & (X {b}))", "(F {a}) & (F {b})",
+               "G<=4 {a}", "(G {a}) | (G {b})"]  # fmt: skip
+THRESHOLDS = ["0.1", "0.25", "0.3", "0.5", "0.7", "0.9"]
+
+WAIT_OR_TRY = """mdp
+module m
+  s : [0..2] init 0;
+  [wait] s=0 -> (s'=0);
+  [try] s=0 -> 0.5:(s'=1) + 0.5:(s'=2);
+  [] s>0 -> true;
+endmodule
+label "goal" = s=1;
+label "crash" = s=2;
+"""
+"""Trying reaches the goal or crashes, as a coin falls; waiting keeps the robot where it is, for
+ever if it likes. The most probable goal with at most 0.2 of crashing tries with probability
+0.4 and otherwise waits for good: 0.2, by a randomised policy."""
+
+TWO_WAYS = """mdp
+module m
+  s : [0..3] init 0;
+  [a] s=0 -> 0.5:(s'=1) + 0.5:(s'=2);
+  [b] s=0 -> 0.9:(s'=3) + 0.1:(s'=1);
+  [] s>0 -> true;
+endmodule
+label "goal" = s=1 | s=3;
+label "bad" = s=2;
+"""
+
+
+QUERY = 'multi(Pmax=? [ F "goal" ], P>=0.3 [ F "bad" ])'
+
+
+def _path(rng: random.Random, paths: list[str]) -> str:
+    a, b = rng.sample(ATOMS, 2)
+    return rng.choice(paths).format(a=a, b=b)
+
+
+def _query(rng: random.Random, paths: list[str]) -> str:
+    objectives = []
+    if rng.random() < 0.75:
+        objectives.append(f"P{rng.choice(['max', 'min'])}=? [ {_path(rng, paths)} ]")
+    while len(objectives) < rng.choice([2, 2, 3]):
+        relation = rng.choice([">=", "<="])
+        objectives.append(f"P{relation}{rng.choice(THRESHOLDS)} [ {_path(rng, paths)} ]")
+    return f"multi({', '.join(objectives)})"
+
+
+def _check(model: Model, text: str) -> PropertyResult:
+    [prop] = parse_property_text(text, model)
+    result = check_property(prop, Options())
+    assert result.error is None, (text, result.error.message)
+    return result
+
+
+def _single(model: Model, text: str) -> float:
+    value = _check(model, text).result
+    assert value is not None and not isinstance(value, bool)
+    return float(value)
+
+
+def _storm_environment() -> stormpy.Environment:
+    environment = stormpy.Environment()
+    environment.modelchecker().multi().precision = stormpy.Rational("1/1000000000000")
+    return environment
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_multi_against_storm(seed: int, tmp_path: Path) -> None:
+    """Storm's multi-objective engine (its precision 1e-12): the value to 1e-9, or the
+    verdict. Storm refuses objectives that the initial state decides ("this trivial case is
+    not implemented"): there ridegen's single-objective minimum and maximum must agree on 0
+    or 1."""
+    rng = random.Random(9100 + seed)
+    path = tmp_path / "model.nm"
+    path.write_text(random_prism_model(rng, labels=2))
+    model = load_model(read_source(path))
+    program = stormpy.parse_prism_program(str(path))
+    environment = _storm_environment()
+    for _ in range(4):
+        text = _query(rng, STORM_PATHS)
+        ours = _check(model, text)
+        properties = stormpy.parse_properties(text, program)
+        built = stormpy.build_model(program, properties)
+        try:
+            theirs = stormpy.model_checking(built, properties[0], environment=environment)
+        except RuntimeError as e:
+            found = re.search(r"objective P\S* \[(.*)\] is always (one|zero)", str(e))
+            assert found is not None, str(e)
+            low, high = (_single(model, f"P{d}=? [ {found[1]} ]") for d in ("min", "max"))
+            assert low == high and low in (0.0, 1.0), (text, str(e))
+            continue
+        if str(theirs) in ("{true}", "{false}"):  # a verdict
+            assert ours.result is (str(theirs) == "{true}"), text
+        else:
+            assert not isinstance(ours.result, bool), text
+            expected = theirs.get_value(built.initial_states[0])
+            assert abs(ours.result - expected) <= 1e-9, (text, ours.result, expected)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_multi_beyond_storm_against_single_objectives(seed: int, tmp_path: Path) -> None:
+    """Paths Storm's multi-objective engine refuses: a bound every policy meets leaves the
+    query's value the single objective's optimum; a bound at the other objective's own
+    optimum is met, by the policy returned."""
+    rng = random.Random(9300 + seed)
+    path = tmp_path / "model.nm"
+    path.write_text(random_prism_model(rng, labels=2))
+    model = load_model(read_source(path))
+    for _ in range(3):
+        direction, first, second = rng.choice(["max", "min"]), *(
+            _path(rng, OTHER_PATHS + STORM_PATHS) for _ in range(2))  # fmt: skip
+        single = _single(model, f"P{direction}=? [ {first} ]")
+        for trivial in (f"P>=0 [ {second} ]", f"P<=1 [ {second} ]"):
+            ours = _check(model, f"multi(P{direction}=? [ {first} ], {trivial})")
+            assert abs(ours.result - single) <= 1e-9
+        best = _single(model, f"Pmax=? [ {second} ]")
+        threshold = f"{max(0.0, best - 1e-6):.9f}"
+        ours = _check(model, f"multi(P{direction}=? [ {first} ], P>={threshold} [ {second} ])")
+        assert ours.result is not False
+        assert ours.multi is not None
+        assert ours.multi.objectives[1].value >= float(threshold) - 1e-9
+
+
+def _independent_values(result: PropertyResult) -> list[float]:
+    """Each objective's probability under the returned policy, by a dense solve over the
+    product states it reaches, from the policy's probabilities and the verdicts alone: a run
+    ends absorbed or stopped, and satisfies an objective whose verdict there is "holds", or
+    still "open" for a safe one (its negation never came true)."""
+    answer = result.multi
+    assert answer is not None
+    mdp = answer.product.model.mdp
+    done = answer.product.automaton.accepting[answer.product.automaton_state]
+    n = mdp.n_states
+    step = np.zeros((n, n))
+    for c in range(mdp.n_choices):
+        s = mdp.choice_state[c]
+        for t in range(mdp.transition_start[c], mdp.transition_start[c + 1]):
+            step[s, mdp.transition_target[t]] += (
+                answer.choice_probability[c] * mdp.transition_probability[t]
+            )
+    inside = np.flatnonzero(answer.reachable & ~done)
+    outside = np.flatnonzero(~np.isin(np.arange(n), inside))
+    values = []
+    for i, objective in enumerate(result.prop.path.objectives):  # type: ignore[union-attr]
+        safe = objective.path.negated
+        words = [answer.verdicts[q] for q in answer.product.automaton_state]
+        held = np.array([f"{i + 1} holds" in w or (safe and f"{i + 1} open" in w)
+                         for w in words], dtype=float)  # fmt: skip
+        if len(inside) == 0:
+            values.append(float(held[mdp.initial_state]))
+            continue
+        a = np.eye(len(inside)) - step[np.ix_(inside, inside)]
+        b = step[np.ix_(inside, outside)] @ held[outside]
+        b = b + answer.stop_probability[inside] * held[inside]
+        x = np.linalg.solve(a, b)
+        values.append(float(x[np.searchsorted(inside, mdp.initial_state)]))
+    return values
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_randomised_policy_attains_what_is_reported(seed: int, tmp_path: Path) -> None:
+    rng = random.Random(9500 + seed)
+    path = tmp_path / "model.nm"
+    path.write_text(random_prism_model(rng, labels=2))
+    model = load_model(read_source(path))
+    for _ in range(3):
+        ours = _check(model, _query(rng, STORM_PATHS + OTHER_PATHS))
+        if ours.multi is None or not ours.multi.feasible:
+            continue
+        for objective, value in zip(ours.multi.objectives, _independent_values(ours),
+                                    strict=True):  # fmt: skip
+            assert abs(objective.value - value) <= 1e-9, (objective, value)
+
+
+def _load(tmp_path: Path, text: str, name: str = "model.nm") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_coin_toss_meets_both_bounds(tmp_path: Path) -> None:
+    """TWO_WAYS: the goal surely by b, or bad with probability 0.5 by a. The most probable
+    goal with bad at least 0.3 takes a with probability 0.6: 0.7; no policy has the goal
+    with 0.71 beside it."""
+    path = _load(tmp_path, TWO_WAYS)
+    query = QUERY
+    code, out, _ = run("check", str(path), "--prop", query)
+    assert code == 0
+    assert "Method: multi-objective lp; multi-objective linear program" in out
+    assert 'Objective 1: Pmax=? [ F "goal" ]: 0.7 under the returned policy' in out
+    assert re.search(r'Objective 2: P>=0.3 \[ F "bad" \]: 0.3 under .*; met', out)
+    assert re.search(r"Result: 0.7 \(policy's values: error <= \S+; optimum not bounded\)", out)
+    assert "(s=0,_da=0)  a 0.600000, b 0.400000" in out
+    assert "is met at its threshold" in out
+    data = check_json(str(path), "--prop", query)["properties"][0]
+    assert data["kind"] == "multi" and data["result"] == pytest.approx(0.7, abs=1e-12)
+    first = data["policy"][0]
+    assert first["state"] == "(s=0,_da=0)" and first["reached"]
+    assert [c["action"] for c in first["choices"]] == ["a", "b"]
+    assert [c["probability"] for c in first["choices"]] == pytest.approx([0.6, 0.4])
+    assert [o["met"] for o in data["objectives"][1:]] == [True]
+    queries = [
+        'multi(P>=0.7 [ F "goal" ], P>=0.3 [ F "bad" ])',
+        'multi(P>=0.71 [ F "goal" ], P>=0.3 [ F "bad" ])',
+        'multi(Pmax=? [ F "goal" ], P>=0.6 [ F "bad" ])',
+    ]
+    code, out, _ = run("check", str(path), *(a for q in queries for a in ("--prop", q)))
+    assert code == 0
+    assert re.findall(r"Result: (.*)", out) == [
+        "true (a policy meets every bound)",
+        "false (no policy meets every bound)",
+        "false (no policy meets every bound)",
+    ]
+    assert "multi: no policy meets every bound (the linear program is infeasible)" in out
+
+
+def test_stopping_for_good_is_a_choice(tmp_path: Path) -> None:
+    """WAIT_OR_TRY: at most 0.2 of crashing allows the goal with 0.2 only by trying with
+    probability 0.4 and waiting for ever otherwise: the policy stops with probability 0.6."""
+    path = _load(tmp_path, WAIT_OR_TRY)
+    model = load_model(read_source(path))
+    ours = _check(model, 'multi(Pmax=? [ F "goal" ], P<=0.2 [ F "crash" ])')
+    assert ours.result == pytest.approx(0.2, abs=1e-12)
+    answer = ours.multi
+    assert answer is not None
+    mdp = answer.product.model.mdp
+    start = mdp.initial_state
+    assert answer.stop_probability[start] == pytest.approx(0.6)
+    try_choice = next(c for c in range(mdp.choice_start[start], mdp.choice_start[start + 1])
+                      if mdp.actions[mdp.choice_action[c]] == "try")  # fmt: skip
+    assert answer.choice_probability[try_choice] == pytest.approx(0.4)
+    assert mdp.actions[mdp.choice_action[answer.staying[start]]] == "wait"
+    code, out, _ = run(
+        "check", str(path), "--prop", 'multi(Pmax=? [ F "goal" ], P<=0.2 [ F "crash" ])'
+    )
+    assert code == 0
+    assert "(s=0,_da=0)  try 0.400000, stop 0.600000 (then wait for good)" in out
+    assert "_da=0: 1 open, 2 open" in out
+    # safe objectives: G !"crash" with at least 0.8 is the same query
+    again = _check(model, 'multi(Pmax=? [ F "goal" ], P>=0.8 [ G !"crash" ])')
+    assert again.result == pytest.approx(0.2, abs=1e-12)
+    least = _check(model, 'multi(Pmin=? [ G !"goal" ], P>=0.8 [ G !"crash" ])')
+    assert least.result == pytest.approx(0.8, abs=1e-12)
+
+
+def test_refused_multi_objective_queries_are_named(tmp_path: Path) -> None:
+    path = _load(tmp_path, TWO_WAYS)
+    cases = {
+        'multi(Pmax=? [ F "goal" ], P>0.3 [ F "bad" ])': "the strict bound > in multi(...)",
+        'multi(Pmax=? [ F "goal" ], Pmin=? [ F "bad" ])': "more than one query (a Pareto",
+        'multi(R{"r"}max=? [ F "goal" ], P>=0.3 [ F "bad" ])': "reward objectives in multi",
+        'multi(Pmax=? [ G F "goal" ], P>=0.3 [ F "bad" ])': "is not co-safe or safe",
+        'multi(Pmax=? [ F "goal" ])': "multi(...) with a query alone is a property of its own",
+        'multi(Pmax=? [ F "goal" ], "bad")': 'takes P operators as objectives, found "bad"',
+        '1 - multi(Pmax=? [ F "goal" ], P>=0.3 [ F "bad" ])': "combined with other operators",
+        'P>=0.3 [ F multi(P>=0.3 [ F "goal" ], P>=0.3 [ F "bad" ]) ]':
+            "multi(...) cannot be used in a state formula",
+        'multi(P=? [ F "goal" ], P>=0.3 [ F "bad" ])': "P=? does not say which policy",
+    }  # fmt: skip
+    for text, message in cases.items():
+        code, out, err = run("check", str(path), "--prop", text)
+        assert code == 2, text
+        assert message in err, (text, err)
+        assert "Traceback" not in err + out
+    for option in ("--export-strategy", "--dot"):
+        code, _, err = run("check", str(path), "--prop", QUERY, option, str(tmp_path / "out"))
+        assert code == 2
+        assert "the policy of multi(...) is randomised" in err
+
+
+def test_nested_operators_in_objectives_are_checked_first(tmp_path: Path) -> None:
+    path = _load(tmp_path, TWO_WAYS)
+    model = load_model(read_source(path))
+    nested = _check(model, 'multi(Pmax=? [ F P>=1 [ G "goal" ] ], P>=0.3 [ F "bad" ])')
+    plain = _check(model, 'multi(Pmax=? [ F "goal" ], P>=0.3 [ F "bad" ])')
+    assert nested.result == pytest.approx(plain.result, abs=1e-12)
+    assert any(
+        n.startswith('nested P>=1 [ G "goal" ]: true in 2 of 4 states') for n in nested.notes
+    )
+
+
+def test_loops_the_measures_leave_stop_and_an_undecided_lp_is_retried(tmp_path: Path) -> None:
+    """Found by comparing with Storm: a solution whose rounding leaves states that loop for
+    ever under its policy (their chain was singular), and bounds HiGHS could not decide at
+    its tightest tolerances (an objective the initial state decides, P<=0.25 of one)."""
+    rng = random.Random(220)
+    model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2))))
+    looping = _check(model, 'multi(Pmax=? [ !"goal" U "l1" ], P<=0.5 [ !"l0" U ("l1" | "goal") ])')
+    assert looping.result == pytest.approx(1.0, abs=1e-9)
+    rng = random.Random(211)
+    model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2), "b.nm")))
+    undecided = _check(model, 'multi(Pmax=? [ F "goal" ], P<=0.25 [ "goal" U "l0" ])')
+    assert undecided.result is False
+    assert _single(model, 'Pmin=? [ "goal" U "l0" ]') == 1.0
+
+
+def test_multi_on_ride_in_a_real_process() -> None:
+    """The robot's question: the most probable way to the destination that reaches the
+    medical supply first along safe roads with probability at least 1/2."""
+    query = 'multi(Pmax=? [ F "is_D" ], P>=0.5 [ !"is_U" U "is_M" ])'
+    command = [sys.executable, "-m", "ridegen", "check", str(MODELS / "ride.nm"), "--prop",
+               query, "--json", "-"]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, cwd=PROJECT, check=False)
+    assert done.returncode == 0, done.stderr
+    entry = json.loads(done.stdout)["properties"][0]
+    assert entry["result"] == pytest.approx(1.0, abs=1e-9)
+    assert entry["objectives"][1]["met"] is True
+    assert entry["objectives"][1]["value"] >= 0.5
+
+
+def test_diff_compares_multi_results_with_prisms(tmp_path: Path) -> None:
+    model = _load(tmp_path, TWO_WAYS)
+    properties = tmp_path / "multi.props"
+    properties.write_text(f'{QUERY}\nmulti(P>=0.71 [ F "goal" ], P>=0.3 [ F "bad" ])\n')
+    log = tmp_path / "multi.log"
+    log.write_text(
+        "PRISM\n=====\n\nVersion: 4.10\n\n"
+        + "".join(
+            f"---------------------------------------------------------------------\n\n"
+            f"Model checking: {text}\n\nResult: {result}\n\n"
+            for text, result in (
+                (QUERY, "0.7 (value in the initial state)"),
+                ('multi(P>=0.71 [ F "goal" ], P>=0.3 [ F "bad" ])', "false"),
+            )
+        )
+    )
+    code, out, err = run("diff", str(model), str(properties), str(log))
+    assert code == 0, err
+    assert "2 agree, 0 differ" in out
