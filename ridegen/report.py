@@ -517,7 +517,8 @@ def _text_lines(
         elif result.decided_by is not None:
             yield f"Method: state formula; {result.decided_by}"
         elif result.multi is not None:
-            yield f"Method: multi-objective lp; {result.multi.precision}"
+            solver = result.multi.stats["solver"]
+            yield f"Method: multi-objective {solver}; {result.multi.precision}"
         for note in result.notes:
             yield f"Note: {note}"
         yield from filter_lines(result)
@@ -532,11 +533,12 @@ def multi_objective_lines(result: PropertyResult) -> Iterator[str]:
     answer = result.multi
     if answer is None or not answer.feasible:
         return
+    solved_by = "the LP's" if answer.stats["solver"] == "lp" else "the weighted sums'"
     for i, objective in enumerate(answer.objectives, start=1):
         met = "" if objective.meets is None else ("; met" if objective.meets else "; NOT met")
         yield (
             f"Objective {i}: {objective.text}: {format_float(objective.value)} under the "
-            f"returned policy (error <= {objective.error:.1e}; the LP's: "
+            f"returned policy (error <= {objective.error:.1e}; {solved_by}: "
             f"{format_float(objective.lp_value)}){met}"
         )
 
@@ -883,7 +885,7 @@ def _json_multi(result: PropertyResult) -> dict:
     entry: dict = {
         "result": answer.result if isinstance(answer.result, bool) else json_number(answer.result),
         "feasible": answer.feasible,
-        "method": "multi-objective lp",
+        "method": f"multi-objective {answer.stats['solver']}",
         "precision": precision_text(result),
         "precision_kind": answer.precision.kind,
         "precision_bound": answer.precision.bound,

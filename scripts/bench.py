@@ -111,10 +111,32 @@ def work_check(model_path: str, method: str, values_path: str, text: str) -> dic
     result = check_property(prop, Options(method=method, exact=None if method == "auto" else False))
     done = time.perf_counter()
     assert result.error is None, result.error
+    mdp = model.mdp
+    if result.multi is not None:  # multi(...): the initial state's value alone
+        answer = result.multi
+        np.save(values_path, np.array([float(answer.result)]))
+        return {
+            "path": path,
+            "states": mdp.n_states,
+            "choices": mdp.n_choices,
+            "transitions": mdp.n_transitions,
+            "parse": parsed - start,
+            "build": built - parsed,
+            "solve": done - built,
+            "total": done - start,
+            "peak_mb": peak_megabytes(),
+            "method": f"multi-objective {answer.stats['solver']}",
+            "precision": str(answer.precision),
+            "precision_bound": answer.precision.bound,
+            "value": float(answer.result),
+            "maybe": answer.stats["transient"],
+            "rounds": answer.stats.get("weighted_solves"),
+            "product_states": answer.stats["product_states"],
+            "yardstick": yardstick,
+        }
     solved = result.solved
     assert solved is not None, "the benchmark takes properties without step bounds"
     np.save(values_path, result.values)
-    mdp = model.mdp
     return {
         "path": path,
         "states": mdp.n_states,

@@ -74,9 +74,9 @@ def _query(rng: random.Random, paths: list[str]) -> str:
     return f"multi({', '.join(objectives)})"
 
 
-def _check(model: Model, text: str) -> PropertyResult:
+def _check(model: Model, text: str, method: str = "auto") -> PropertyResult:
     [prop] = parse_property_text(text, model)
-    result = check_property(prop, Options())
+    result = check_property(prop, Options(method=method))
     assert result.error is None, (text, result.error.message)
     return result
 
@@ -93,12 +93,13 @@ def _storm_environment() -> stormpy.Environment:
     return environment
 
 
+@pytest.mark.parametrize("method", ["auto", "lp"])
 @pytest.mark.parametrize("seed", range(30))
-def test_multi_against_storm(seed: int, tmp_path: Path) -> None:
+def test_multi_against_storm(seed: int, method: str, tmp_path: Path) -> None:
     """Storm's multi-objective engine (its precision 1e-12): the value to 1e-9, or the
-    verdict. Storm refuses objectives that the initial state decides ("this trivial case is
-    not implemented"): there ridegen's single-objective minimum and maximum must agree on 0
-    or 1."""
+    verdict, by weighted sums (the default) and by the LP. Storm refuses objectives that the
+    initial state decides ("this trivial case is not implemented"): there ridegen's
+    single-objective minimum and maximum must agree on 0 or 1."""
     rng = random.Random(9100 + seed)
     path = tmp_path / "model.nm"
     path.write_text(random_prism_model(rng, labels=2))
@@ -107,7 +108,7 @@ def test_multi_against_storm(seed: int, tmp_path: Path) -> None:
     environment = _storm_environment()
     for _ in range(4):
         text = _query(rng, STORM_PATHS)
-        ours = _check(model, text)
+        ours = _check(model, text, method)
         properties = stormpy.parse_properties(text, program)
         built = stormpy.build_model(program, properties)
         try:
@@ -186,14 +187,17 @@ def _independent_values(result: PropertyResult) -> list[float]:
     return values
 
 
+@pytest.mark.parametrize("method", ["auto", "lp"])
 @pytest.mark.parametrize("seed", range(12))
-def test_the_randomised_policy_attains_what_is_reported(seed: int, tmp_path: Path) -> None:
+def test_the_randomised_policy_attains_what_is_reported(
+    seed: int, method: str, tmp_path: Path
+) -> None:
     rng = random.Random(9500 + seed)
     path = tmp_path / "model.nm"
     path.write_text(random_prism_model(rng, labels=2))
     model = load_model(read_source(path))
     for _ in range(3):
-        ours = _check(model, _query(rng, STORM_PATHS + OTHER_PATHS))
+        ours = _check(model, _query(rng, STORM_PATHS + OTHER_PATHS), method)
         if ours.multi is None or not ours.multi.feasible:
             continue
         for objective, value in zip(ours.multi.objectives, _independent_values(ours),
@@ -215,14 +219,21 @@ def test_a_coin_toss_meets_both_bounds(tmp_path: Path) -> None:
     query = QUERY
     code, out, _ = run("check", str(path), "--prop", query)
     assert code == 0
-    assert "Method: multi-objective lp; multi-objective linear program" in out
+    assert "Method: multi-objective weighted sums; weighted sums of the objectives" in out
     assert 'Objective 1: Pmax=? [ F "goal" ]: 0.7 under the returned policy' in out
     assert re.search(r'Objective 2: P>=0.3 \[ F "bad" \]: 0.3 under .*; met', out)
-    assert re.search(r"Result: 0.7 \(policy's values: error <= \S+; optimum not bounded\)", out)
+    assert re.search(r"Result: 0.7 \(error <= \S+\)", out)
+    code, lp, _ = run("check", str(path), "--prop", query, "--method", "lp")
+    assert code == 0
+    assert "Method: multi-objective lp; multi-objective linear program" in lp
+    assert re.search(r"Result: 0.7 \(policy's values: error <= \S+; optimum not bounded\)", lp)
+    assert "(s=0,_da=0)  a 0.600000, b 0.400000" in lp
     assert "(s=0,_da=0)  a 0.600000, b 0.400000" in out
     assert "is met at its threshold" in out
     data = check_json(str(path), "--prop", query)["properties"][0]
     assert data["kind"] == "multi" and data["result"] == pytest.approx(0.7, abs=1e-12)
+    assert data["precision_kind"] == "verified"
+    assert abs(data["result"] - 0.7) <= data["precision_bound"]
     first = data["policy"][0]
     assert first["state"] == "(s=0,_da=0)" and first["reached"]
     assert [c["action"] for c in first["choices"]] == ["a", "b"]
@@ -240,7 +251,7 @@ def test_a_coin_toss_meets_both_bounds(tmp_path: Path) -> None:
         "false (no policy meets every bound)",
         "false (no policy meets every bound)",
     ]
-    assert "multi: no policy meets every bound (the linear program is infeasible)" in out
+    assert "multi: no policy meets every bound (the weighted optima exclude them)" in out
 
 
 def test_stopping_for_good_is_a_choice(tmp_path: Path) -> None:
@@ -250,6 +261,7 @@ def test_stopping_for_good_is_a_choice(tmp_path: Path) -> None:
     model = load_model(read_source(path))
     ours = _check(model, 'multi(Pmax=? [ F "goal" ], P<=0.2 [ F "crash" ])')
     assert ours.result == pytest.approx(0.2, abs=1e-12)
+    assert ours.precision is not None and abs(ours.result - 0.2) <= ours.precision.bound
     answer = ours.multi
     assert answer is not None
     mdp = answer.product.model.mdp
@@ -308,17 +320,19 @@ def test_nested_operators_in_objectives_are_checked_first(tmp_path: Path) -> Non
     )
 
 
-def test_loops_the_measures_leave_stop_and_an_undecided_lp_is_retried(tmp_path: Path) -> None:
+def test_lp_loops_the_measures_leave_stop_and_an_undecided_lp_is_retried(tmp_path: Path) -> None:
     """Found by comparing with Storm: a solution whose rounding leaves states that loop for
     ever under its policy (their chain was singular), and bounds HiGHS could not decide at
     its tightest tolerances (an objective the initial state decides, P<=0.25 of one)."""
     rng = random.Random(220)
     model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2))))
-    looping = _check(model, 'multi(Pmax=? [ !"goal" U "l1" ], P<=0.5 [ !"l0" U ("l1" | "goal") ])')
+    looping = _check(
+        model, 'multi(Pmax=? [ !"goal" U "l1" ], P<=0.5 [ !"l0" U ("l1" | "goal") ])', "lp"
+    )
     assert looping.result == pytest.approx(1.0, abs=1e-9)
     rng = random.Random(211)
     model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2), "b.nm")))
-    undecided = _check(model, 'multi(Pmax=? [ F "goal" ], P<=0.25 [ "goal" U "l0" ])')
+    undecided = _check(model, 'multi(Pmax=? [ F "goal" ], P<=0.25 [ "goal" U "l0" ])', "lp")
     assert undecided.result is False
     assert _single(model, 'Pmin=? [ "goal" U "l0" ]') == 1.0
 
@@ -356,3 +370,28 @@ def test_diff_compares_multi_results_with_prisms(tmp_path: Path) -> None:
     code, out, err = run("diff", str(model), str(properties), str(log))
     assert code == 0, err
     assert "2 agree, 0 differ" in out
+
+
+def test_weighted_sums_stop_at_their_solves_errors_and_take_over_a_failed_lp(
+    tmp_path: Path,
+) -> None:
+    """Found by comparing the two methods on generated models: halfspaces widened by their
+    solves' errors (2e-10) kept the weighted sums from meeting within 1e-10 for 200 rounds;
+    HiGHS failed on an LP ("Not Set"), where the weighted sums show no policy meets the
+    bounds."""
+    rng = random.Random(175)
+    model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2))))
+    text = 'multi(Pmax=? [ G "l0" ], P<=0.5 [ (G "l0") | (G "l1") ])'
+    ours = _check(model, text)
+    assert ours.result == pytest.approx(0.5, abs=1e-9)
+    assert ours.precision is not None and ours.precision.kind == "verified"
+    assert abs(ours.result - 0.5) <= ours.precision.bound
+    assert ours.multi is not None and ours.multi.stats["weighted_rounds"] < 5
+    rng = random.Random(229)
+    model = load_model(read_source(_load(tmp_path, random_prism_model(rng, labels=2), "b.nm")))
+    text = 'multi(Pmax=? [ G ("l1" | "l0") ], P<=0.9 [ G<=4 "l0" ], P>=0.25 [ "goal" W "l0" ])'
+    lp = _check(model, text, "lp")
+    assert lp.result is False and lp.multi is not None
+    if "lp_failed" in lp.multi.stats:  # HiGHS's own behaviour: it may solve it one day
+        assert "weighted sums answered instead" in lp.notes[1]
+    assert _check(model, text).result is False

@@ -289,7 +289,7 @@ def _multi(prop: Property, options: Options, outcome: PropertyResult) -> None:
         outcome.notes.append(
             "multi: --exact does not apply; the linear program is solved in floating point"
         )
-    answer = outcome.multi = multi_objective(prop)
+    answer = outcome.multi = multi_objective(prop, options.method, options.epsilon)
     mdp = answer.product.model.mdp
     outcome.notes.append(
         f"multi: checked on the product of the model's {prop.model.mdp.n_states} states with "

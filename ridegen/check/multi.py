@@ -2,27 +2,34 @@
 
 The best probability of one objective over the policies that meet every other objective's
 bound, or (without a query) whether one policy meets them all: PRISM's and Storm's
-``multi(...)``, for co-safe and safe path formulas. The method is PRISM's (Etessami,
-Kwiatkowska, Vardi, Yannakakis 2008; Forejt et al. 2011):
+``multi(...)``, for co-safe and safe path formulas.
 
 - The product of the model with every objective's automaton, run side by side: a product
   state is a model state and each automaton's state, and it stops where every automaton has
   accepted or rejected (those states are absorbing). Acceptance is for good, so a run
   satisfies a co-safe objective when it ends, absorbed or for ever inside an end component,
   where that objective's automaton has accepted (a safe one: where its negation's has not).
-- A linear program over the occupation measures of the product's choices from its initial
+  Every end-component state may also *stop* there for good.
+- By default, weighted sums (Forejt, Kwiatkowska, Parker 2012, Storm's default): each
+  weighting of the objectives is a Pmax on the product whose goal probability is the
+  weighted verdicts (:func:`_encoded`), solved and certified as every Pmax is; its policy is a
+  vertex of the achievable probabilities, its optimum a halfspace bounding them. Rounds refine
+  the two approximations until they meet (:func:`_weighted_sums`); the mixture of vertices
+  achieves the result, the halfspaces bound the optimum.
+- With ``method="lp"``, PRISM's linear program (Etessami, Kwiatkowska, Vardi, Yannakakis 2008;
+  Forejt et al. 2011) over the occupation measures of the product's choices from its initial
   state (the expected number of times each is taken): flow is conserved at every transient
-  state, every end-component state may also *stop* there for good, and each objective's
-  probability is a linear function of the measures. Its optimum is the query's answer.
-- The measures give the policy: in each state, each choice with probability its share of the
-  state's measure, and stopping (staying in the end component for good, by choices that never
-  leave it) with the rest. Such a policy needs randomisation (meeting P>=0.5 for one goal and
-  P>=0.5 for another may need a coin toss) and memory (the automata's states, and whether it
-  has stopped).
+  state, and each objective's probability is a linear function of the measures. HiGHS's
+  optimum is not certified beyond its feasibility tolerance.
+- The measures (the LP's, or the vertices' mixed) give the policy: in each state, each choice
+  with probability its share of the state's measure, and stopping (staying in the end
+  component for good, by choices that never leave it) with the rest. Such a policy needs
+  randomisation (meeting P>=0.5 for one goal and P>=0.5 for another may need a coin toss) and
+  memory (the automata's states, and whether it has stopped).
 
 The returned policy's own probabilities are then computed by a linear solve of its chain,
 with the error bound of :class:`ridegen.check.policy.ChainSolver`: the result is the value the
-policy attains. HiGHS's optimum is not certified beyond its feasibility tolerance.
+policy attains.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
+from ridegen.check.graph import concatenated_ranges
 from ridegen.check.iterate import Precision
 from ridegen.check.lp import LP_TOLERANCE
 from ridegen.check.policy import (
@@ -44,6 +52,7 @@ from ridegen.check.policy import (
     maybe_system,
 )
 from ridegen.check.product import Product, letters_of_states, product
+from ridegen.check.reach import until
 from ridegen.check.total import internal_choices
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
@@ -56,6 +65,10 @@ LOOSE_TOLERANCE = 1e-7
 VERDICT_SLACK = 1e-9
 """An objective's value this close to its threshold meets it, as far as the LP can tell; the
 result notes it (HiGHS's tolerances are about 1e-10)."""
+
+
+class LpFailed(RidegenError):
+    """HiGHS could not solve the linear program (the weighted sums take over)."""
 
 
 @dataclass(frozen=True)
@@ -92,8 +105,14 @@ class MultiResult:
     notes: list[str] = field(default_factory=list)
 
 
-def multi_objective(prop: Property) -> MultiResult:
-    """Answer ``multi(...)`` (module docstring)."""
+def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10) -> MultiResult:
+    """Answer ``multi(...)`` (module docstring): by weighted sums (:func:`_weighted_sums`, to
+    ``epsilon``), or with ``method`` "lp" by the linear program over the occupation measures.
+
+    Both give the same randomised policy's form. The weighted sums scale as policy iteration
+    does and bound the distance to the optimum (a road map's product of 19,637 states: 3.6 s,
+    where HiGHS took 50 s with an interior point method and more than 10 minutes with its
+    default simplex); the LP's optimum is not certified."""
     path = prop.path
     assert isinstance(path, Multi) and prop.model is not None
     clock = time.perf_counter()
@@ -107,7 +126,8 @@ def multi_objective(prop: Property) -> MultiResult:
     system = maybe_system(mdp, np.zeros(n, dtype=bool), transient)
     component = np.full(n, -1, dtype=np.int64)
     component[system.states] = end_components(system)
-    stopping = np.flatnonzero(component[system.states] >= 0)
+    may_stop = component[system.states] >= 0
+    stopping = np.flatnonzero(may_stop)
     rows = mdp.matrix[system.choices]
     final = done & reachable
     # per objective: the rows' probability into absorbing states where its automaton accepted,
@@ -117,45 +137,87 @@ def multi_objective(prop: Property) -> MultiResult:
     objectives = path.objectives
     signs = [-1.0 if isinstance(o.path, Ltl) and o.path.negated else 1.0 for o in objectives]
     offsets = [1.0 if s < 0 else 0.0 for s in signs]  # P[phi] = offset + sign * accepted
-    stats = {
+    variables = system.n_rows + len(stopping)
+    weighted = method != "lp"
+    stats: dict = {
         "product_states": n,
         "product_choices": mdp.n_choices,
         "automaton_states": found.automaton.n_states,
         "transient": int(transient.sum()),
         "stopping_states": len(stopping),
-        "variables": system.n_rows + len(stopping),
+        "variables": variables,
+        "solver": "weighted sums" if weighted else "lp",
     }
+    upper: float | None = None
+    x = np.zeros(variables)
     if not transient[initial]:
         values = [offsets[i] + signs[i] * float(accepted[i][initial]) for i in range(len(signs))]
         lp_values = values
-        x = np.zeros(system.n_rows + len(stopping))
         feasible = _meets_all(objectives, values)
-    else:
+    elif not weighted:
         measures = [np.concatenate([into[i], stopped[i]]) for i in range(len(signs))]
-        outcome = _solve_lp(system, stopping, initial, measures, signs, offsets, objectives,
-                            path.query)  # fmt: skip
-        stats.update(outcome.stats)
-        feasible = outcome.x is not None
-        x = outcome.x if outcome.x is not None else np.zeros(system.n_rows + len(stopping))
-        lp_values = [offsets[i] + signs[i] * float(measures[i] @ x) for i in range(len(signs))]
+        try:
+            outcome = _solve_lp(system, stopping, initial, measures, signs, offsets, objectives,
+                                path.query)  # fmt: skip
+        except LpFailed as e:
+            stats["lp_failed"] = e.message
+            stats["solver"] = "weighted sums"
+            weighted = True
+        else:
+            stats.update(outcome.stats)
+            feasible = outcome.x is not None
+            if outcome.x is not None:
+                x = outcome.x
+            lp_values = [offsets[i] + signs[i] * float(measures[i] @ x) for i in range(len(signs))]
+    if transient[initial] and weighted:
+        larger = [
+            o.direction == "max" if o.bound is None else o.bound[0] == ">=" for o in objectives
+        ]
+        thresholds = [
+            None if o.bound is None else (float(o.bound[1]) if up else 1.0 - float(o.bound[1]))
+            for o, up in zip(objectives, larger, strict=True)
+        ]
+        holds = [
+            (a if s > 0 else ~a).astype(np.float64) for a, s in zip(accepted, signs, strict=True)
+        ]
+
+        def solve_vertex(weights: np.ndarray) -> _Vertex:
+            return _weighted_vertex(mdp, system, transient, done, may_stop, holds, larger,
+                                    weights, accepted, signs, offsets)  # fmt: skip
+
+        refined = _weighted_sums(solve_vertex, len(objectives), path.query, thresholds, epsilon)
+        stats["weighted_solves"] = len(refined.vertices)
+        stats["weighted_rounds"] = refined.rounds
+        feasible = refined.feasible
+        if feasible:
+            x = _mixture_measures(system, stopping, refined.vertices, refined.mixture, initial)
+        lp_values = [
+            float(sum(m * v.values[i] for m, v in zip(refined.mixture, refined.vertices,
+                                                       strict=True)))
+            for i in range(len(objectives))
+        ]  # fmt: skip
+        if refined.upper is not None and path.query is not None:
+            up = larger[path.query]
+            upper = refined.upper if up else 1.0 - refined.upper
     choice_probability, stop_probability = _policy(mdp, system, stopping, x)
     staying = _staying(mdp, component)
+    errors = [0.0] * len(signs)
+    under_policy = np.zeros(n, dtype=bool)
+    under_policy[initial] = True
     if feasible and transient[initial]:
         values, errors, under_policy, stats["stopped_loops"] = _policy_values(
-            mdp, system, transient, choice_probability, stop_probability,
-            component[system.states] >= 0, accepted, signs, offsets, initial,
+            mdp, system, transient, choice_probability, stop_probability, may_stop, accepted,
+            signs, offsets, initial,
         )  # fmt: skip
-    else:
-        errors = [0.0] * len(signs)
-        under_policy = reachable & False
-        under_policy[initial] = True
-        if not feasible:
-            values = [float("nan")] * len(signs)
+    elif not feasible:
+        values = [float("nan")] * len(signs)
     shown = []
     for i, o in enumerate(objectives):
         meets = None if o.bound is None or not feasible else _meets(o, values[i], errors[i])
         shown.append(ObjectiveValue(o.text, values[i], errors[i], lp_values[i], meets))
-    notes = _notes(shown, objectives, feasible)
+    notes = _notes(shown, objectives, feasible, weighted)
+    if "lp_failed" in stats:
+        notes.insert(0, f"multi: {stats['lp_failed']}; weighted sums answered instead")
     result: float | bool
     if path.query is None:
         result = feasible and all(v.meets for v in shown)
@@ -164,7 +226,10 @@ def multi_objective(prop: Property) -> MultiResult:
     else:
         result = values[path.query]
     bound = max(errors, default=0.0)
-    precision = _precision(path.query, feasible, result, bound, stats)
+    if weighted:
+        precision = _weighted_precision(path.query, feasible, values, bound, upper, stats)
+    else:
+        precision = _precision(feasible, bound, stats)
     stats["seconds"] = time.perf_counter() - clock
     return MultiResult(found, feasible, result, shown, choice_probability, stop_probability,
                        staying, under_policy, verdicts, precision, stats, notes)  # fmt: skip
@@ -295,7 +360,7 @@ def _solve_lp(
     if result.status == 2:
         return _LpOutcome(None, stats)
     if result.status != 0 or result.x is None:
-        raise RidegenError(f"the multi-objective linear program failed: {result.message}")
+        raise LpFailed(f"the multi-objective linear program failed: {result.message}")
     return _LpOutcome(np.maximum(np.asarray(result.x, dtype=np.float64), 0.0), stats)
 
 
@@ -411,10 +476,11 @@ def _meets_all(objectives: tuple[Property, ...], values: list[float]) -> bool:
 
 
 def _notes(
-    shown: list[ObjectiveValue], objectives: tuple[Property, ...], feasible: bool
+    shown: list[ObjectiveValue], objectives: tuple[Property, ...], feasible: bool, weighted: bool
 ) -> list[str]:
     if not feasible:
-        return ["multi: no policy meets every bound (the linear program is infeasible)"]
+        why = "the weighted optima exclude them" if weighted else "the linear program is infeasible"
+        return [f"multi: no policy meets every bound ({why})"]
     notes = []
     for value, o in zip(shown, objectives, strict=True):
         if o.bound is None:
@@ -423,22 +489,19 @@ def _notes(
         if value.meets is False:
             notes.append(
                 f"multi: the returned policy misses {o.text}: it gives {value.value!r} (the "
-                f"LP's solution gave {value.lp_value!r}); the linear program's solution is not "
-                "precise enough here"
+                f"solver gave {value.lp_value!r}); its solution is not precise enough here"
             )
             continue
         if abs(value.value - threshold) <= VERDICT_SLACK + value.error:
             notes.append(
                 f"multi: {o.text} is met at its threshold: the policy gives {value.value!r}, "
-                f"within {VERDICT_SLACK + value.error:.1e} of {threshold!r} (the linear "
-                "program's tolerance), so whether it is met exactly depends on rounding"
+                f"within {VERDICT_SLACK + value.error:.1e} of {threshold!r} (the solvers' "
+                "tolerance), so whether it is met exactly depends on rounding"
             )
     return notes
 
 
-def _precision(
-    query: int | None, feasible: bool, result: float | bool, bound: float, stats: dict
-) -> Precision:
+def _precision(feasible: bool, bound: float, stats: dict) -> Precision:
     lp = (
         f"multi-objective linear program over the occupation measures of the product's "
         f"{stats['product_states']} states (HiGHS, feasibility tolerance "
@@ -453,3 +516,326 @@ def _precision(
         f"{lp}; the returned policy's probabilities by its own linear solve (lu, error <= "
         f"{bound:.1e})",
     )
+
+
+def _weighted_precision(
+    query: int | None,
+    feasible: bool,
+    values: list[float],
+    bound: float,
+    upper: float | None,
+    stats: dict,
+) -> Precision:
+    """The weighted sums' claim: the policy's own probabilities, and for a query the distance
+    to the best any policy meeting the bounds can do, which the halfspaces bound."""
+    how = (
+        f"weighted sums of the objectives on the product's {stats['product_states']} states "
+        f"({stats.get('weighted_solves', 0)} single-objective solves, each certified)"
+    )
+    if not feasible:
+        return Precision("sound", None, f"{how}: no policy meets every bound (the weighted "
+                         "optima's halfspaces exclude them)")  # fmt: skip
+    if query is None or upper is None:
+        return Precision("policy", bound, f"{how}; the returned policy meets every bound by its "
+                         f"own linear solve (error <= {bound:.1e})")  # fmt: skip
+    gap = abs(upper - values[query])
+    total = gap + bound
+    return Precision(
+        "verified",
+        total,
+        f"{how}; the returned policy's probabilities by its own linear solve (error <= "
+        f"{bound:.1e}), within {gap:.1e} of the best any policy meeting the bounds can do "
+        f"(the weighted optima's halfspaces bound it by {upper!r}): error <= {total:.1e}",
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Weighted sums: each a single-objective problem, for products beyond the LP's size
+
+
+@dataclass
+class _Vertex:
+    """A deterministic policy optimal for one weighting of the objectives: per product choice
+    whether it is taken, per state whether it stops; the objectives' probabilities under it
+    (and their errors); the weighted optimum's value and error."""
+
+    choice_probability: np.ndarray
+    stop_probability: np.ndarray
+    values: list[float]
+    errors: list[float]
+    weighted: float
+    weighted_error: float
+    z: list[float]
+    """The values where larger is better: the probability, or 1 minus it."""
+
+
+def _encoded(
+    mdp: MDP, done: np.ndarray, may_stop: np.ndarray, worth: np.ndarray
+) -> tuple[MDP, np.ndarray]:
+    """The product as a reachability problem whose optimum is the weighted sum: every
+    absorbing state, and every end-component state by an extra choice (stopping), moves to a
+    goal with probability ``worth`` (the weighted sum of the objectives that hold there) and
+    to a sink otherwise. Returns the MDP and, per choice of it, the product choice it is (-1
+    for a stop, -2 for the goal's and sink's loops)."""
+    n = mdp.n_states
+    counts = np.diff(mdp.choice_start)
+    kept = np.where(done, 0, counts)
+    ends = (done | may_stop).astype(np.int64)
+    per_state = np.concatenate([kept + ends, [1, 1]])
+    choice_start = np.zeros(n + 3, dtype=np.int64)
+    np.cumsum(per_state, out=choice_start[1:])
+    moving = np.flatnonzero(kept > 0)
+    old = concatenated_ranges(mdp.choice_start[moving], mdp.choice_start[moving + 1])
+    new = concatenated_ranges(choice_start[moving], choice_start[moving] + kept[moving])
+    stopping = np.flatnonzero(ends > 0)
+    stop_choice = choice_start[stopping] + kept[stopping]
+    n_choices = int(choice_start[-1])
+    product_choice = np.full(n_choices, -2, dtype=np.int64)
+    product_choice[new] = old
+    product_choice[stop_choice] = -1
+    # transitions: the kept choices' own, a stop's one or two, the goal's and sink's loops
+    per_choice = np.ones(n_choices, dtype=np.int64)
+    per_choice[new] = np.diff(mdp.transition_start)[old]
+    worth_here = worth[stopping]
+    split = (worth_here > 0) & (worth_here < 1)
+    per_choice[stop_choice] = 1 + split
+    transition_start = np.zeros(n_choices + 1, dtype=np.int64)
+    np.cumsum(per_choice, out=transition_start[1:])
+    total = int(transition_start[-1])
+    target = np.empty(total, dtype=np.int64)
+    probability = np.empty(total)
+    entries = concatenated_ranges(mdp.transition_start[old], mdp.transition_start[old + 1])
+    at = concatenated_ranges(transition_start[new], transition_start[new + 1])
+    target[at] = mdp.transition_target[entries]
+    probability[at] = mdp.transition_probability[entries]
+    goal, sink = n, n + 1
+    first = transition_start[stop_choice]
+    target[first] = np.where(worth_here > 0, goal, sink)
+    probability[first] = np.where(split, worth_here, 1.0)
+    second = first[split] + 1
+    target[second] = sink
+    probability[second] = 1.0 - worth_here[split]
+    loops = transition_start[[n_choices - 2, n_choices - 1]]
+    target[loops] = [goal, sink]
+    probability[loops] = 1.0
+    actions = (*mdp.actions, "stop")
+    action = np.full(n_choices, len(actions) - 1, dtype=np.int64)
+    action[new] = mdp.choice_action[old]
+    encoded = MDP(
+        choice_start=choice_start,
+        choice_action=action,
+        actions=actions,
+        transition_start=transition_start,
+        transition_target=target,
+        transition_probability=probability,
+        initial_state=mdp.initial_state,
+    )
+    return encoded, product_choice
+
+
+def _weighted_vertex(
+    mdp: MDP,
+    system: MaybeSystem,
+    transient: np.ndarray,
+    done: np.ndarray,
+    may_stop: np.ndarray,
+    holds: list[np.ndarray],
+    larger: list[bool],
+    weights: np.ndarray,
+    accepted: list[np.ndarray],
+    signs: list[float],
+    offsets: list[float],
+) -> _Vertex:
+    """The policy optimal for the weighted sum of the objectives (each counted as its
+    probability where larger is better, else as 1 minus it), by Pmax on :func:`_encoded`,
+    and the objectives' probabilities under it."""
+    n = mdp.n_states
+    worth = np.zeros(n)
+    for w, held, up in zip(weights, holds, larger, strict=True):
+        worth += w * (held if up else 1.0 - held)
+    worth = np.clip(worth / max(float(weights.sum()), 1e-300), 0.0, 1.0)
+    may_stop_global = np.zeros(n, dtype=bool)
+    may_stop_global[system.states[may_stop]] = True
+    encoded, product_choice = _encoded(mdp, done, may_stop_global, worth)
+    goal = np.zeros(encoded.n_states, dtype=bool)
+    goal[n] = True
+    solved = until(encoded, np.ones(encoded.n_states, dtype=bool), goal, True, exact=False)
+    chosen = solved.policy[:n]
+    choice_probability = np.zeros(mdp.n_choices)
+    stop_probability = np.zeros(n)
+    moving = transient & (chosen >= 0) & (product_choice[np.maximum(chosen, 0)] >= 0)
+    choice_probability[product_choice[chosen[moving]]] = 1.0
+    stopped = transient & (chosen >= 0) & (product_choice[np.maximum(chosen, 0)] == -1)
+    stop_probability[stopped] = 1.0
+    # states the solve leaves without a choice (decided there) take their first one
+    undecided = transient & ~moving & ~stopped
+    choice_probability[mdp.choice_start[:-1][undecided]] = 1.0
+    values, errors, _, _ = _policy_values(
+        mdp, system, transient, choice_probability, stop_probability, may_stop, accepted,
+        signs, offsets, mdp.initial_state,
+    )  # fmt: skip
+    bound = solved.precision.bound
+    z = [v if up else 1.0 - v for v, up in zip(values, larger, strict=True)]
+    return _Vertex(choice_probability, stop_probability, values, errors,
+                   float(solved.values[mdp.initial_state]),
+                   float("inf") if bound is None else float(bound), z)  # fmt: skip
+
+
+WEIGHTED_ROUNDS = 200
+"""Weighted sums solved at most, beyond the objectives' own optima."""
+
+
+@dataclass
+class _Refined:
+    """What the weighted sums found: the vertices mixed, their mixture, the over-approximation's
+    value of the query (None: achievability), and whether every bound can be met."""
+
+    vertices: list[_Vertex]
+    mixture: np.ndarray
+    feasible: bool
+    upper: float | None
+    rounds: int
+
+
+def _small_lp(
+    cost: np.ndarray,
+    a_ub: list,
+    b_ub: list,
+    a_eq: list | None = None,
+    b_eq: list | None = None,
+    bounds: tuple = (0.0, None),
+):
+    from scipy.optimize import linprog  # here: importing it costs every check 0.1-0.2 s
+
+    def matrix(rows: list | None) -> np.ndarray | None:
+        return np.array(rows) if rows else None
+
+    return linprog(cost, A_ub=matrix(a_ub), b_ub=matrix(b_ub), A_eq=matrix(a_eq),
+                   b_eq=matrix(b_eq), bounds=bounds, method="highs")  # fmt: skip
+
+
+def _weighted_sums(
+    solve_vertex,
+    k: int,
+    query: int | None,
+    thresholds: list[float | None],
+    epsilon: float,
+) -> _Refined:
+    """The achievable probabilities, approximated from both sides by weighted sums (Forejt,
+    Kwiatkowska, Parker 2012; Storm's default): each weighting's optimal policy is a vertex
+    of the achievable set (coordinates z_i, larger better), and its optimum a supporting
+    halfspace. The query's best value over the vertices' mixtures meeting the thresholds is
+    achievable; over the halfspaces it is an upper bound. Each round adds the weighting that
+    separates the upper bound's point from the mixtures, until the two meet within
+    ``epsilon`` plus the solves' own errors (achievability: until a mixture meets every
+    threshold, or the halfspaces show none can)."""
+    vertices: list[_Vertex] = []
+    points: list[list[float]] = []
+    halfspaces: list[tuple[np.ndarray, float]] = []
+
+    def add(weights: np.ndarray) -> None:
+        vertex = solve_vertex(weights)
+        vertices.append(vertex)
+        points.append(vertex.z)
+        halfspaces.append((weights, vertex.weighted + vertex.weighted_error))
+
+    order = ([query] if query is not None else []) + [i for i in range(k) if i != query]
+    for i in order:
+        add(np.eye(k)[i])
+    bounded = [i for i in range(k) if thresholds[i] is not None]
+    goal = query if query is not None else bounded[0]
+    rounds = 0
+    while True:
+        # the upper bound: the halfspaces and the thresholds
+        cost = -np.eye(k)[goal]
+        a_ub = [list(w) for w, _ in halfspaces] + [list(-np.eye(k)[i]) for i in bounded]
+        b_ub = [b for _, b in halfspaces] + [-thresholds[i] for i in bounded]  # type: ignore[operator]
+        over = _small_lp(cost, a_ub, b_ub, bounds=(0.0, 1.0))
+        if over.status == 2:
+            return _Refined(vertices, np.zeros(len(vertices)), False, None, rounds)
+        upper = float(-over.fun)
+        top = np.asarray(over.x)
+        # the achievable part: mixtures of the vertices meeting the thresholds
+        z = np.array(points)
+        under = _small_lp(
+            -z[:, goal],
+            [list(-z[:, i]) for i in bounded],
+            [-thresholds[i] for i in bounded],  # type: ignore[operator]
+            [[1.0] * len(points)],
+            [1.0],
+        )
+        if under.status == 0:
+            mixture = np.maximum(np.asarray(under.x), 0.0)
+            mixture /= mixture.sum()
+            # the halfspaces carry their solves' errors: the gap cannot close below them
+            slack = epsilon + 2.0 * max(v.weighted_error for v in vertices)
+            if query is None or upper - float(-under.fun) <= slack:
+                return _Refined(vertices, mixture, True, upper if query is not None else None,
+                                rounds)  # fmt: skip
+        if rounds >= WEIGHTED_ROUNDS:
+            raise RidegenError(
+                f"multi(...): the weighted sums did not meet within {WEIGHTED_ROUNDS} rounds "
+                f"(upper bound {upper!r})",
+                hint="a smaller model takes the linear program (--method lp)",
+            )
+        # the weighting that separates the upper bound's point from the mixtures
+        rows = [[*p, -1.0] for p in points]
+        separation = _small_lp(
+            np.concatenate([-top, [1.0]]),
+            rows,
+            [0.0] * len(points),
+            [[1.0] * k + [0.0]],
+            [1.0],
+            bounds=[(0.0, None)] * k + [(None, None)],
+        )
+        weights = np.maximum(np.asarray(separation.x)[:k], 0.0)
+        gap = float(-separation.fun)
+        rounds += 1
+        if gap <= epsilon / 4 + max(v.weighted_error for v in vertices):
+            # the upper bound's point is a mixture, up to rounding: mix what there is
+            if under.status == 0:
+                return _Refined(vertices, mixture, True, upper, rounds)
+            raise RidegenError(
+                "multi(...): the weighted sums cannot decide the bounds: they lie within "
+                "rounding of what the policies can reach",
+                hint="a smaller model takes the linear program (--method lp)",
+            )
+        add(weights)
+
+
+def _mixture_measures(
+    system: MaybeSystem,
+    stopping: np.ndarray,
+    vertices: list[_Vertex],
+    mixture: np.ndarray,
+    initial: int,
+) -> np.ndarray:
+    """The occupation measures (rows, then stopping states, as the LP's) of following vertex
+    j with probability ``mixture[j]``: the sum of each vertex policy's own, each from a
+    sparse solve of its chain's transpose over the states it reaches."""
+    from scipy.sparse.linalg import spsolve
+
+    k = system.n_states
+    x = np.zeros(system.n_rows + len(stopping))
+    start = int(np.searchsorted(system.states, initial))
+    own = sp.csr_array((np.ones(system.n_rows), (system.row_state, np.arange(system.n_rows))),
+                       shape=(k, system.n_rows))  # fmt: skip
+    for vertex, weight in zip(vertices, mixture, strict=True):
+        if weight <= 0:
+            continue
+        share = vertex.choice_probability[system.choices]
+        chain = sp.csr_array(own @ sp.csr_array(sp.diags_array(share) @ system.matrix))
+        graph = sp.csr_array((np.ones(chain.nnz), chain.indices, chain.indptr), shape=chain.shape)
+        order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
+        seen = np.zeros(k, dtype=bool)
+        seen[order] = True
+        inner = sp.csr_array(chain[seen][:, seen])
+        unit = np.zeros(int(seen.sum()))
+        unit[int(np.searchsorted(np.flatnonzero(seen), start))] = 1.0
+        visits = np.zeros(k)
+        system_matrix = (sp.eye_array(inner.shape[0], format="csc") - inner.T).tocsc()
+        visits[seen] = np.atleast_1d(spsolve(system_matrix, unit))
+        x[: system.n_rows] += weight * visits[system.row_state] * share
+        x[system.n_rows :] += weight * visits[stopping] * vertex.stop_probability[
+            system.states[stopping]]  # fmt: skip
+    return np.maximum(x, 0.0)
