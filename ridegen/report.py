@@ -539,7 +539,7 @@ def multi_objective_lines(result: PropertyResult) -> Iterator[str]:
         yield (
             f"Objective {i}: {objective.text}: {format_float(objective.value)} under the "
             f"returned policy (error <= {objective.error:.1e}; {solved_by}: "
-            f"{format_float(objective.lp_value)}){met}"
+            f"{format_float(objective.solver_value)}){met}"
         )
 
 
@@ -892,9 +892,15 @@ def _json_multi(result: PropertyResult) -> dict:
         "objectives": [
             {
                 "text": o.text,
-                "value": json_number(o.value),
-                "error": o.error,
-                "lp_value": json_number(o.lp_value),
+                **(
+                    {
+                        "value": json_number(o.value),
+                        "error": o.error,
+                        "solver_value": json_number(o.solver_value),
+                    }
+                    if answer.feasible
+                    else {}
+                ),
                 **({} if o.meets is None else {"met": o.meets}),
             }
             for o in answer.objectives

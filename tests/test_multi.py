@@ -296,6 +296,7 @@ def test_refused_multi_objective_queries_are_named(tmp_path: Path) -> None:
         '1 - multi(Pmax=? [ F "goal" ], P>=0.3 [ F "bad" ])': "combined with other operators",
         'P>=0.3 [ F multi(P>=0.3 [ F "goal" ], P>=0.3 [ F "bad" ]) ]':
             "multi(...) cannot be used in a state formula",
+        f"filter(max, {QUERY})": "filter(...) of multi(...) is not supported",
         'multi(P=? [ F "goal" ], P>=0.3 [ F "bad" ])': "P=? does not say which policy",
     }  # fmt: skip
     for text, message in cases.items():

@@ -74,12 +74,13 @@ class LpFailed(RidegenError):
 @dataclass(frozen=True)
 class ObjectiveValue:
     """One objective under the returned policy: its probability and that value's error
-    bound (from the policy's chain), the LP's value, and whether its bound is met."""
+    bound (from the policy's chain), the solver's value (the LP's, or the weighted sums'
+    mixture's), and whether its bound is met."""
 
     text: str
     value: float
     error: float
-    lp_value: float
+    solver_value: float
     meets: bool | None
 
 
@@ -152,7 +153,7 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
     x = np.zeros(variables)
     if not transient[initial]:
         values = [offsets[i] + signs[i] * float(accepted[i][initial]) for i in range(len(signs))]
-        lp_values = values
+        solver_values = values
         feasible = _meets_all(objectives, values)
     elif not weighted:
         measures = [np.concatenate([into[i], stopped[i]]) for i in range(len(signs))]
@@ -168,7 +169,9 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
             feasible = outcome.x is not None
             if outcome.x is not None:
                 x = outcome.x
-            lp_values = [offsets[i] + signs[i] * float(measures[i] @ x) for i in range(len(signs))]
+            solver_values = [
+                offsets[i] + signs[i] * float(measures[i] @ x) for i in range(len(signs))
+            ]
     if transient[initial] and weighted:
         larger = [
             o.direction == "max" if o.bound is None else o.bound[0] == ">=" for o in objectives
@@ -191,7 +194,7 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
         feasible = refined.feasible
         if feasible:
             x = _mixture_measures(system, stopping, refined.vertices, refined.mixture, initial)
-        lp_values = [
+        solver_values = [
             float(sum(m * v.values[i] for m, v in zip(refined.mixture, refined.vertices,
                                                        strict=True)))
             for i in range(len(objectives))
@@ -214,7 +217,7 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
     shown = []
     for i, o in enumerate(objectives):
         meets = None if o.bound is None or not feasible else _meets(o, values[i], errors[i])
-        shown.append(ObjectiveValue(o.text, values[i], errors[i], lp_values[i], meets))
+        shown.append(ObjectiveValue(o.text, values[i], errors[i], solver_values[i], meets))
     notes = _notes(shown, objectives, feasible, weighted)
     if "lp_failed" in stats:
         notes.insert(0, f"multi: {stats['lp_failed']}; weighted sums answered instead")
@@ -489,7 +492,7 @@ def _notes(
         if value.meets is False:
             notes.append(
                 f"multi: the returned policy misses {o.text}: it gives {value.value!r} (the "
-                f"solver gave {value.lp_value!r}); its solution is not precise enough here"
+                f"solver gave {value.solver_value!r}); its solution is not precise enough here"
             )
             continue
         if abs(value.value - threshold) <= VERDICT_SLACK + value.error:

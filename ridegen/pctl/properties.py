@@ -514,6 +514,13 @@ class _Resolver:
         """A P or R operator whose result PRISM's filter makes: its values over the filter's
         states reduced by the filter's operator."""
         operand = ex.strip_parens(node.operand)
+        if type(operand) is ast.MultiOp:
+            raise LocatedError.at(
+                operand,
+                "filter(...) of multi(...) is not supported: multi(...) is answered in the "
+                "initial state only",
+                "give multi(...) as a property of its own",
+            )
         if type(operand) in (ast.ProbabilityOp, ast.RewardOp):
             prop = self._operator_property(operand, node.operand, common)
         else:
