@@ -112,32 +112,7 @@ def work_check(model_path: str, method: str, values_path: str, text: str) -> dic
     done = time.perf_counter()
     assert result.error is None, result.error
     mdp = model.mdp
-    if result.multi is not None:  # multi(...): the initial state's value alone
-        answer = result.multi
-        np.save(values_path, np.array([float(answer.result)]))
-        return {
-            "path": path,
-            "states": mdp.n_states,
-            "choices": mdp.n_choices,
-            "transitions": mdp.n_transitions,
-            "parse": parsed - start,
-            "build": built - parsed,
-            "solve": done - built,
-            "total": done - start,
-            "peak_mb": peak_megabytes(),
-            "method": f"multi-objective {answer.stats['solver']}",
-            "precision": str(answer.precision),
-            "precision_bound": answer.precision.bound,
-            "value": float(answer.result),
-            "maybe": answer.stats["transient"],
-            "rounds": answer.stats.get("weighted_solves"),
-            "product_states": answer.stats["product_states"],
-            "yardstick": yardstick,
-        }
-    solved = result.solved
-    assert solved is not None, "the benchmark takes properties without step bounds"
-    np.save(values_path, result.values)
-    return {
+    row = {
         "path": path,
         "states": mdp.n_states,
         "choices": mdp.n_choices,
@@ -147,13 +122,30 @@ def work_check(model_path: str, method: str, values_path: str, text: str) -> dic
         "solve": done - built,
         "total": done - start,
         "peak_mb": peak_megabytes(),
+        "yardstick": yardstick,
+    }
+    if result.multi is not None:  # multi(...): the initial state's value alone
+        answer = result.multi
+        np.save(values_path, np.array([float(answer.result)]))
+        return row | {
+            "method": f"multi-objective {answer.stats['solver']}",
+            "precision": str(answer.precision),
+            "precision_bound": answer.precision.bound,
+            "value": float(answer.result),
+            "maybe": answer.stats["transient"],
+            "rounds": answer.stats.get("weighted_solves"),
+            "product_states": answer.stats["product_states"],
+        }
+    solved = result.solved
+    assert solved is not None, "the benchmark takes properties without step bounds"
+    np.save(values_path, result.values)
+    return row | {
         "method": solved.method,
         "precision": str(solved.precision),
         "precision_bound": solved.precision.bound,
         "value": result.initial_value,
         "maybe": int(solved.maybe.sum()),
         "rounds": solved.stats.get("iterations"),
-        "yardstick": yardstick,
     }
 
 

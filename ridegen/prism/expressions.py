@@ -353,25 +353,23 @@ def check_state_expression(root: Expr, context: str, *, labels: bool) -> None:
         _check_node(node, context, labels)
 
 
+WHOLE_PROPERTIES: dict[type, tuple[str, str]] = {
+    ast.MultiOp: ("multi(...)", 'for example multi(Pmax=? [ F "goal" ], P>=0.99 [ G !"crash" ])'),
+    ast.FilterOp: ("filter(...)", 'for example filter(max, Pmax=? [ F "goal" ], "start")'),
+}
+"""Operators that only a whole property may be: their name and an example."""
+
+
 def _check_node(node: Expr, context: str, labels: bool) -> None:
     kind = type(node)
     if kind is ast.Unsupported:
         raise LocatedError.at(node, f"{node.what} is not supported", node.hint)
-    if kind is ast.MultiOp:
+    if kind in WHOLE_PROPERTIES:
+        name, example = WHOLE_PROPERTIES[kind]
         if context == "in a model":
-            raise LocatedError.at(node, "multi(...) cannot be used in a model")
+            raise LocatedError.at(node, f"{name} cannot be used in a model")
         raise LocatedError.at(
-            node,
-            f"multi(...) cannot be used {context}: it must be a whole property",
-            'for example multi(Pmax=? [ F "goal" ], P>=0.99 [ G !"crash" ])',
-        )
-    if kind is ast.FilterOp:
-        if context == "in a model":
-            raise LocatedError.at(node, "filter(...) cannot be used in a model")
-        raise LocatedError.at(
-            node,
-            f"filter(...) cannot be used {context}: it must be a whole property",
-            'for example filter(max, Pmax=? [ F "goal" ], "start")',
+            node, f"{name} cannot be used {context}: it must be a whole property", example
         )
     if kind in (ast.ProbabilityOp, ast.RewardOp):
         if context == "in a model":
