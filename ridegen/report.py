@@ -80,6 +80,8 @@ def format_result_value(result: PropertyResult) -> str:
     value = result.result
     if value is None:
         return "none"
+    if result.multi is not None and result.multi.pareto:
+        return f"Pareto curve of {len(result.multi.pareto)} points ({precision_claim(result)})"
     if isinstance(value, bool) and result.multi is not None:
         if result.prop.path.query is not None:  # type: ignore[union-attr]
             return "false (no policy meets every bound)"
@@ -528,10 +530,28 @@ def _text_lines(
         yield from _multi_policy_lines(result, policy_mode)
 
 
+PARETO_POINTS_SHOWN = 50
+"""Pareto points the text report lists."""
+
+
 def multi_objective_lines(result: PropertyResult) -> Iterator[str]:
-    """Each objective of multi(...) under the returned policy, beside the LP's value."""
+    """Each objective of multi(...) under the returned policy, beside the solver's value; or
+    the Pareto curve's points."""
     answer = result.multi
     if answer is None or not answer.feasible:
+        return
+    if answer.pareto:
+        texts = [o.text for o in result.prop.path.objectives]  # type: ignore[union-attr]
+        yield (
+            f"Pareto curve of ({texts[0]}, {texts[1]}): {len(answer.pareto)} points, each "
+            "attained by a deterministic policy on the product; every achievable trade-off "
+            f"lies within {answer.pareto_error:.1e} of the polyline through them:"
+        )
+        for point in answer.pareto[:PARETO_POINTS_SHOWN]:
+            first, second = point.values
+            yield f"  ({format_float(first)}, {format_float(second)})"
+        if len(answer.pareto) > PARETO_POINTS_SHOWN:
+            yield f"  ... {len(answer.pareto) - PARETO_POINTS_SHOWN} more (--json has them all)"
         return
     solved_by = "the LP's" if answer.stats["solver"] == "lp" else "the weighted sums'"
     for i, objective in enumerate(answer.objectives, start=1):
@@ -568,7 +588,7 @@ def multi_policy_rows(result: PropertyResult, states: np.ndarray) -> list[tuple[
 
 def _multi_policy_lines(result: PropertyResult, policy_mode: str) -> Iterator[str]:
     answer = result.multi
-    if policy_mode == "none" or answer is None or not answer.feasible:
+    if policy_mode == "none" or answer is None or not answer.feasible or answer.pareto:
         return
     mdp = answer.product.model.mdp
     done = answer.product.automaton.accepting[answer.product.automaton_state]
@@ -882,6 +902,21 @@ def _json_multi(result: PropertyResult) -> dict:
     assert answer is not None
     found = answer.product
     mdp = found.model.mdp
+    if answer.pareto:
+        return {
+            "result": [[json_number(v) for v in p.values] for p in answer.pareto],
+            "method": "multi-objective weighted sums",
+            "precision": precision_text(result),
+            "precision_kind": answer.precision.kind,
+            "precision_bound": answer.precision.bound,
+            "pareto": [
+                {"values": [json_number(v) for v in p.values], "errors": list(p.errors)}
+                for p in answer.pareto
+            ],
+            "pareto_error": answer.pareto_error,
+            "stats": {k: v for k, v in answer.stats.items() if isinstance(v, int | float | str)},
+            **({"notes": list(result.notes)} if result.notes else {}),
+        }
     entry: dict = {
         "result": answer.result if isinstance(answer.result, bool) else json_number(answer.result),
         "feasible": answer.feasible,

@@ -288,7 +288,10 @@ def test_refused_multi_objective_queries_are_named(tmp_path: Path) -> None:
     path = _load(tmp_path, TWO_WAYS)
     cases = {
         'multi(Pmax=? [ F "goal" ], P>0.3 [ F "bad" ])': "the strict bound > in multi(...)",
-        'multi(Pmax=? [ F "goal" ], Pmin=? [ F "bad" ])': "more than one query (a Pareto",
+        'multi(Pmax=? [ F "goal" ], Pmin=? [ F "bad" ], Pmax=? [ F "bad" ])':
+            "more than two queries (a Pareto surface)",
+        'multi(Pmax=? [ F "goal" ], Pmin=? [ F "bad" ], P>=0.5 [ F "bad" ])':
+            "a Pareto curve (two queries) with bounds on other objectives",
         'multi(R{"r"}max=? [ F "goal" ], P>=0.3 [ F "bad" ])': "reward objectives in multi",
         'multi(Pmax=? [ G F "goal" ], P>=0.3 [ F "bad" ])': "is not co-safe or safe",
         'multi(Pmax=? [ F "goal" ])': "multi(...) with a query alone is a property of its own",
@@ -396,3 +399,67 @@ def test_weighted_sums_stop_at_their_solves_errors_and_take_over_a_failed_lp(
     if "lp_failed" in lp.multi.stats:  # HiGHS's own behaviour: it may solve it one day
         assert "weighted sums answered instead" in lp.notes[1]
     assert _check(model, text).result is False
+
+
+def _support(points: list[list[float]], weights: tuple[float, float]) -> float:
+    return max(weights[0] * p[0] + weights[1] * p[1] for p in points)
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_pareto_curves_against_storm(seed: int, tmp_path: Path) -> None:
+    """Two queries: the curve's support in eleven directions equals that of Storm's
+    under-approximation (its precision 1e-12) to 1e-9; both approximate the same concave
+    curve from inside."""
+    rng = random.Random(9700 + seed)
+    path = tmp_path / "model.nm"
+    path.write_text(random_prism_model(rng, labels=2))
+    model = load_model(read_source(path))
+    program = stormpy.parse_prism_program(str(path))
+    environment = _storm_environment()
+    for _ in range(3):
+        # objectives the policy can change (Storm refuses those the initial state decides)
+        for _ in range(20):
+            a, b = rng.sample(ATOMS, 2)
+            second = rng.choice([f"F {b}", f"G !{a}", f"!{a} U {b}", f"F<=3 {b}"])
+            if all(_single(model, f"Pmin=? [ {p} ]") < _single(model, f"Pmax=? [ {p} ]")
+                   for p in (f"F {a}", second)):  # fmt: skip
+                break
+        text = f"multi(Pmax=? [ F {a} ], Pmax=? [ {second} ])"
+        ours = _check(model, text)
+        assert ours.multi is not None and ours.multi.pareto, text
+        properties = stormpy.parse_properties(text, program)
+        built = stormpy.build_model(program, properties)
+        try:
+            theirs = stormpy.model_checking(built, properties[0], environment=environment)
+        except RuntimeError as e:
+            assert "is always" in str(e), str(e)
+            continue
+        if not theirs.is_pareto_curve_check_result:  # a single point: Storm says its value
+            continue
+        storm_points = [list(v) for v in theirs.get_under_approximation().vertices]
+        our_points = [list(p.values) for p in ours.multi.pareto]
+        for t in np.linspace(0.0, 1.0, 11):
+            weights = (float(t), float(1.0 - t))
+            assert abs(_support(our_points, weights) - _support(storm_points, weights)) <= 1e-9, (
+                text, weights, our_points, storm_points)  # fmt: skip
+
+
+def test_a_pareto_curve_in_the_report(tmp_path: Path) -> None:
+    path = _load(tmp_path, TWO_WAYS)
+    query = 'multi(Pmax=? [ F "goal" ], Pmax=? [ F "bad" ])'
+    code, out, _ = run("check", str(path), "--prop", query)
+    assert code == 0
+    assert 'Pareto curve of (Pmax=? [ F "goal" ], Pmax=? [ F "bad" ]): 2 points' in out
+    assert "  (0.5, 0.5)\n  (1.0, 0.0)\n" in out
+    assert re.search(r"Result: Pareto curve of 2 points \(error <= \S+\)", out)
+    assert "Policy (randomised" not in out
+    data = check_json(str(path), "--prop", query)["properties"][0]
+    assert data["result"] == [[0.5, 0.5], [1.0, 0.0]]
+    assert data["precision_kind"] == "sound" and data["pareto_error"] < 1e-12
+    # a dominated vertex is left out: on RIDE one policy is best for both
+    ride = check_json(
+        str(MODELS / "ride.nm"),
+        "--prop",
+        'multi(Pmax=? [ ("is_S" | "is_R") U "is_D" ], Pmax=? [ !"is_U" U "is_M" ])',
+    )
+    assert len(ride["properties"][0]["pareto"]) == 1  # fmt: skip

@@ -35,6 +35,7 @@ policy attains.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,6 +105,20 @@ class MultiResult:
     precision: Precision
     stats: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    pareto: list[ParetoPoint] = field(default_factory=list)
+    """For two queries: the Pareto curve's points, by the first query's value."""
+    pareto_error: float = 0.0
+    """How far (in either probability) the true curve may lie beyond the polyline through
+    :attr:`pareto`'s points: the weighted optima's lines bound it."""
+
+
+@dataclass(frozen=True)
+class ParetoPoint:
+    """A point of the Pareto curve: the two queries' probabilities under a deterministic
+    policy on the product (the weighted sums' vertex), and their errors."""
+
+    values: tuple[float, float]
+    errors: tuple[float, float]
 
 
 def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10) -> MultiResult:
@@ -139,7 +154,7 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
     signs = [-1.0 if isinstance(o.path, Ltl) and o.path.negated else 1.0 for o in objectives]
     offsets = [1.0 if s < 0 else 0.0 for s in signs]  # P[phi] = offset + sign * accepted
     variables = system.n_rows + len(stopping)
-    weighted = method != "lp"
+    weighted = method != "lp" or path.pareto
     stats: dict = {
         "product_states": n,
         "product_choices": mdp.n_choices,
@@ -155,6 +170,13 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
         values = [offsets[i] + signs[i] * float(accepted[i][initial]) for i in range(len(signs))]
         solver_values = values
         feasible = _meets_all(objectives, values)
+        if path.pareto:
+            point = ParetoPoint((values[0], values[1]), (0.0, 0.0))
+            return MultiResult(
+                found, True, (point.values,), [], np.zeros(mdp.n_choices), np.zeros(n),
+                _staying(mdp, component), np.zeros(n, dtype=bool), verdicts,
+                _pareto_precision([point], 0.0, stats), stats, [], [point], 0.0,
+            )  # fmt: skip
     elif not weighted:
         measures = [np.concatenate([into[i], stopped[i]]) for i in range(len(signs))]
         try:
@@ -188,6 +210,14 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
             return _weighted_vertex(mdp, system, transient, done, may_stop, holds, larger,
                                     weights, accepted, signs, offsets)  # fmt: skip
 
+        if path.pareto:
+            points, error, rounds = _pareto_curve(solve_vertex, larger, epsilon)
+            stats["weighted_solves"] = rounds
+            return MultiResult(
+                found, True, tuple(p.values for p in points), [], np.zeros(mdp.n_choices),
+                np.zeros(n), _staying(mdp, component), np.zeros(n, dtype=bool), verdicts,
+                _pareto_precision(points, error, stats), stats, [], points, error,
+            )  # fmt: skip
         refined = _weighted_sums(solve_vertex, len(objectives), path.query, thresholds, epsilon)
         stats["weighted_solves"] = len(refined.vertices)
         stats["weighted_rounds"] = refined.rounds
@@ -842,3 +872,60 @@ def _mixture_measures(
         x[system.n_rows :] += weight * visits[stopping] * vertex.stop_probability[
             system.states[stopping]]  # fmt: skip
     return np.maximum(x, 0.0)
+
+
+def _pareto_curve(
+    solve_vertex: Callable[[np.ndarray], _Vertex], larger: list[bool], epsilon: float
+) -> tuple[list[ParetoPoint], float, int]:
+    """The Pareto curve of two objectives by weighted sums: from each objective's own
+    optimum, every segment between neighbouring vertices asks the weighting normal to it for
+    a vertex beyond; a segment none lies beyond (by more than ``epsilon`` and the solve's
+    error) is on the curve up to that distance. With the weights summing to 1, the distance
+    between the segment's line and the weighted optimum's is the max-norm distance."""
+    first, second = solve_vertex(np.array([1.0, 0.0])), solve_vertex(np.array([0.0, 1.0]))
+    solves = 2
+    found = [first, second]
+    segments = [(first, second)]
+    error = 0.0
+    while segments:
+        a, b = segments.pop()
+        normal = np.array([b.z[1] - a.z[1], a.z[0] - b.z[0]])
+        if normal.min() < 0 or normal.sum() <= epsilon:
+            error = max(error, a.weighted_error, b.weighted_error)
+            continue  # one point, or one dominates the other
+        normal /= normal.sum()
+        beyond = solve_vertex(normal)
+        solves += 1
+        excess = float(normal @ np.array(beyond.z) - normal @ np.array(a.z))
+        if excess <= epsilon + beyond.weighted_error or solves >= WEIGHTED_ROUNDS:
+            error = max(error, excess + beyond.weighted_error)
+            continue
+        found.append(beyond)
+        segments += [(a, beyond), (beyond, b)]
+    points = {}
+    for vertex in found:
+        dominated = any(
+            other.z[0] >= vertex.z[0] - epsilon and other.z[1] >= vertex.z[1] - epsilon
+            and max(other.z[0] - vertex.z[0], other.z[1] - vertex.z[1]) > epsilon
+            for other in found
+        )  # fmt: skip
+        values = (float(vertex.values[0]), float(vertex.values[1]))
+        if not dominated:
+            points[values] = ParetoPoint(values, (float(vertex.errors[0]),
+                                                  float(vertex.errors[1])))  # fmt: skip
+    ordered = sorted(points.values(), key=lambda p: p.values[0] if larger[0] else -p.values[0])
+    return ordered, error, solves
+
+
+def _pareto_precision(points: list[ParetoPoint], error: float, stats: dict) -> Precision:
+    worst = max((max(p.errors) for p in points), default=0.0)
+    return Precision(
+        "sound",
+        error + worst,
+        f"weighted sums of the objectives on the product's {stats['product_states']} states "
+        f"({stats.get('weighted_solves', 0)} single-objective solves, each certified): "
+        f"{len(points)} points of deterministic policies, by their own linear solves (error "
+        f"<= {worst:.1e}); every trade-off any policy achieves lies within {error:.1e} of the "
+        "polyline through them, and each of its points is achieved by tossing a coin between "
+        "the two policies of its segment",
+    )

@@ -138,11 +138,14 @@ class StateFormula:
 class Multi:
     """PRISM's ``multi(...)``: the best probability of one objective (``query``, its index;
     None for an achievability query, true or false) over the policies that meet every other
-    objective's bound (see :mod:`ridegen.check.multi`). Each objective is a P operator whose
+    objective's bound, or with two queries the Pareto curve of their probabilities (see
+    :mod:`ridegen.check.multi`). Each objective is a P operator whose
     path is co-safe or safe LTL (``F``, ``U``, ``G``, ``X`` and their combinations)."""
 
     objectives: tuple[Property, ...]
     query: int | None
+    pareto: bool = False
+    """Two queries and no bound: the Pareto curve of the two probabilities."""
 
 
 Path = Until | Next | Cumulative | Instantaneous | Total | LongRun | Ltl | StateFormula | Multi
@@ -578,6 +581,7 @@ class _Resolver:
         its nested operators), whose path is read as LTL; at most one is a query."""
         objectives: list[Property] = []
         query: int | None = None
+        queries: list[int] = []
         for argument in node.objectives:
             op = ex.strip_parens(argument)
             if type(op) is ast.RewardOp:
@@ -593,13 +597,14 @@ class _Resolver:
                     'for example multi(Pmax=? [ F "goal" ], P>=0.99 [ G !"crash" ])',
                 )
             if op.query is not None and op.query != "=":
-                if query is not None:
+                if len(queries) == 2:
                     raise LocatedError.at(
                         op,
-                        "multi(...) with more than one query (a Pareto curve) is not supported",
-                        "keep one query, Pmax=? or Pmin=?, and give the others bounds",
+                        "multi(...) with more than two queries (a Pareto surface) is not supported",
+                        "two queries give a Pareto curve; give the others bounds",
                     )
-                query = len(objectives)
+                queries.append(len(objectives))
+                query = queries[0]
             if op.relation in (">", "<"):
                 raise LocatedError.at(
                     op,
@@ -630,6 +635,13 @@ class _Resolver:
             if not nested:
                 objective.settle({})
             objectives.append(objective)
+        pareto = len(queries) == 2
+        if pareto and len(objectives) > 2:
+            raise LocatedError.at(
+                node,
+                "a Pareto curve (two queries) with bounds on other objectives is not supported",
+                "give the two queries alone, or keep one query and give the others bounds",
+            )
         if len(objectives) < 2 and query is not None:
             raise LocatedError.at(
                 node,
@@ -640,7 +652,7 @@ class _Resolver:
             raise LocatedError.at(node, "multi(...) needs at least one objective")
         direction = objectives[query].direction if query is not None else "max"
         return Property(**common, kind="multi", direction=direction, bound=None,
-                        path=Multi(tuple(objectives), query), expression=node,
+                        path=Multi(tuple(objectives), query, pareto), expression=node,
                         model=self.model)  # fmt: skip
 
     def _operator_property(
