@@ -583,7 +583,7 @@ def _weighted_precision(
 
 
 # ----------------------------------------------------------------------------------------------
-# Weighted sums: each a single-objective problem, for products beyond the LP's size
+# Weighted sums (the default): each weighting of the objectives one single-objective problem
 
 
 @dataclass
