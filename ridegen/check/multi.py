@@ -287,7 +287,8 @@ def _joint_product(prop: Property) -> tuple[Product, list[np.ndarray], list[str]
         np.column_stack(letter_columns), axis=0, return_inverse=True
     )
     joint, parts = joint_automaton(automata, joint_letters)
-    found = product(prop.model, joint, joint_of_state.astype(np.int64).reshape(-1))
+    found = product(prop.model, joint, joint_of_state.astype(np.int64).reshape(-1),
+                    initial_only=True)  # fmt: skip
     accepted = [a.accepting[parts[found.automaton_state, i]] for i, a in enumerate(automata)]
     return found, accepted, _verdicts(path, automata, parts)
 

@@ -43,8 +43,9 @@ AUTOMATON_VARIABLE = "_da"
 @dataclass(frozen=True)
 class Product:
     """The product: its model; for each of its states the model state and the automaton
-    state; for each model state the product state its paths start in and its letter; for an
-    omega formula, the conditions on end components under which it holds."""
+    state; for each model state the product state its paths start in (-1 where it was not
+    explored from) and its letter; for an omega formula, the conditions on end components
+    under which it holds."""
 
     model: Model
     automaton: Automaton
@@ -104,10 +105,12 @@ def product(
     found: Automaton,
     letter_of_state: np.ndarray,
     conditions: list[Condition] | None = None,
+    initial_only: bool = False,
 ) -> Product:
     """The product of model and automaton, the part reachable from every model state's start
     (s, delta(start, L(s))), so that the formula's value is known in every model state (see
-    the module docstring). Where the automaton is accepting or rejecting, the formula's truth
+    the module docstring); with ``initial_only`` from the initial state's alone (multi(...)
+    answers there only). Where the automaton is accepting or rejecting, the formula's truth
     is settled, whatever comes next: such pairs keep their choices, each of them a self-loop,
     and are not explored further (as Storm's builder leaves its terminal states)."""
     mdp = model.mdp
@@ -117,8 +120,8 @@ def product(
     everywhere = np.arange(n, dtype=np.int64)
     starts = everywhere * k + delta[found.start, letter_of_state]
     seen = np.zeros(n * k, dtype=bool)
-    seen[starts] = True
-    frontier = starts
+    frontier = starts[[mdp.initial_state]] if initial_only else starts
+    seen[frontier] = True
     while frontier.size:
         states, memories = np.divmod(frontier, k)
         moving = ~sink[memories]
@@ -202,8 +205,15 @@ def product(
     product_model = replace(model, mdp=product_mdp, warnings=[], rewards=rewards,
                             terminal_states=None)  # fmt: skip
     return Product(product_model, found, model_state, automaton_state,
-                   np.searchsorted(pairs, starts), list(conditions or []),
+                   _positions(pairs, starts), list(conditions or []),
                    letter_of_state)  # fmt: skip
+
+
+def _positions(pairs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Each key's index in the sorted ``pairs``, -1 where it is not one (a start the product
+    did not explore from)."""
+    at = np.minimum(np.searchsorted(pairs, keys), len(pairs) - 1)
+    return np.where(pairs[at] == keys, at, -1)
 
 
 def _entries(mdp: MDP, states: np.ndarray) -> np.ndarray:
