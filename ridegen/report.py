@@ -910,7 +910,11 @@ def _json_multi(result: PropertyResult) -> dict:
             "precision_kind": answer.precision.kind,
             "precision_bound": answer.precision.bound,
             "pareto": [
-                {"values": [json_number(v) for v in p.values], "errors": list(p.errors)}
+                {
+                    "values": [json_number(v) for v in p.values],
+                    "errors": list(p.errors),
+                    "policy": _json_vertex_policy(mdp, p.choice),
+                }
                 for p in answer.pareto
             ],
             "pareto_error": answer.pareto_error,
@@ -973,6 +977,18 @@ def _json_multi(result: PropertyResult) -> dict:
             policy.append(row)
         entry["policy"] = policy
     return entry
+
+
+def _json_vertex_policy(mdp: MDP, choice: np.ndarray) -> list[dict]:
+    """A Pareto point's deterministic policy: its action, or stopping, in each product state
+    it reaches where it decides."""
+    labels = [a or "(unlabelled)" for a in mdp.actions]
+    rows = []
+    for state in np.flatnonzero(choice != -2).tolist():
+        c = int(choice[state])
+        rows.append({"state": mdp.state_name(state),
+                     "action": "stop" if c == -1 else labels[mdp.choice_action[c]]})  # fmt: skip
+    return rows
 
 
 def _json_filter(result: PropertyResult, names: list[str]) -> dict:

@@ -455,6 +455,9 @@ def test_a_pareto_curve_in_the_report(tmp_path: Path) -> None:
     assert "Policy (randomised" not in out
     data = check_json(str(path), "--prop", query)["properties"][0]
     assert data["result"] == [[0.5, 0.5], [1.0, 0.0]]
+    first_moves = [point["policy"][0] for point in data["pareto"]]
+    assert first_moves == [{"state": "(s=0,_da=0)", "action": "a"},
+                           {"state": "(s=0,_da=0)", "action": "b"}]  # fmt: skip
     assert data["precision_kind"] == "sound" and data["pareto_error"] < 1e-12
     # a dominated vertex is left out: on RIDE one policy is best for both
     ride = check_json(

@@ -119,6 +119,9 @@ class ParetoPoint:
 
     values: tuple[float, float]
     errors: tuple[float, float]
+    choice: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """Per product state the policy's choice: a product choice, -1 for stopping for good, -2
+    where the policy does not reach it (or the state is absorbing)."""
 
 
 def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10) -> MultiResult:
@@ -601,6 +604,8 @@ class _Vertex:
     weighted_error: float
     z: list[float]
     """The values where larger is better: the probability, or 1 minus it."""
+    choice: np.ndarray
+    """Per product state the policy's choice (see :class:`ParetoPoint`)."""
 
 
 def _encoded(
@@ -704,15 +709,20 @@ def _weighted_vertex(
     # states the solve leaves without a choice (decided there) take their first one
     undecided = transient & ~moving & ~stopped
     choice_probability[mdp.choice_start[:-1][undecided]] = 1.0
-    values, errors, _, _ = _policy_values(
+    values, errors, reached, _ = _policy_values(
         mdp, system, transient, choice_probability, stop_probability, may_stop, accepted,
         signs, offsets, mdp.initial_state,
     )  # fmt: skip
     bound = solved.precision.bound
     z = [v if up else 1.0 - v for v, up in zip(values, larger, strict=True)]
+    choice = np.full(n, -2, dtype=np.int64)
+    taken = np.flatnonzero(choice_probability > 0)
+    choice[mdp.choice_state[taken]] = taken
+    choice[stop_probability > 0] = -1
+    choice[~reached] = -2
     return _Vertex(choice_probability, stop_probability, values, errors,
                    float(solved.values[mdp.initial_state]),
-                   float("inf") if bound is None else float(bound), z)  # fmt: skip
+                   float("inf") if bound is None else float(bound), z, choice)  # fmt: skip
 
 
 WEIGHTED_ROUNDS = 200
@@ -912,8 +922,8 @@ def _pareto_curve(
         )  # fmt: skip
         values = (float(vertex.values[0]), float(vertex.values[1]))
         if not dominated:
-            points[values] = ParetoPoint(values, (float(vertex.errors[0]),
-                                                  float(vertex.errors[1])))  # fmt: skip
+            errors = (float(vertex.errors[0]), float(vertex.errors[1]))
+            points[values] = ParetoPoint(values, errors, vertex.choice)
     ordered = sorted(points.values(), key=lambda p: p.values[0] if larger[0] else -p.values[0])
     return ordered, error, solves
 
