@@ -87,6 +87,13 @@ def _single(model: Model, text: str) -> float:
     return float(value)
 
 
+def _beside_storm(tmp_path: Path, rng: random.Random) -> tuple[Model, stormpy.PrismProgram]:
+    """A generated model as ridegen loads it, and as Storm parses it."""
+    path = tmp_path / "model.nm"
+    path.write_text(random_prism_model(rng, labels=2))
+    return load_model(read_source(path)), stormpy.parse_prism_program(str(path))
+
+
 def _storm_environment() -> stormpy.Environment:
     environment = stormpy.Environment()
     environment.modelchecker().multi().precision = stormpy.Rational("1/1000000000000")
@@ -101,10 +108,7 @@ def test_multi_against_storm(seed: int, method: str, tmp_path: Path) -> None:
     initial state decides ("this trivial case is not implemented"): there ridegen's
     single-objective minimum and maximum must agree on 0 or 1."""
     rng = random.Random(9100 + seed)
-    path = tmp_path / "model.nm"
-    path.write_text(random_prism_model(rng, labels=2))
-    model = load_model(read_source(path))
-    program = stormpy.parse_prism_program(str(path))
+    model, program = _beside_storm(tmp_path, rng)
     environment = _storm_environment()
     for _ in range(4):
         text = _query(rng, STORM_PATHS)
@@ -411,10 +415,7 @@ def test_pareto_curves_against_storm(seed: int, tmp_path: Path) -> None:
     under-approximation (its precision 1e-12) to 1e-9; both approximate the same concave
     curve from inside."""
     rng = random.Random(9700 + seed)
-    path = tmp_path / "model.nm"
-    path.write_text(random_prism_model(rng, labels=2))
-    model = load_model(read_source(path))
-    program = stormpy.parse_prism_program(str(path))
+    model, program = _beside_storm(tmp_path, rng)
     environment = _storm_environment()
     for _ in range(3):
         # objectives the policy can change (Storm refuses those the initial state decides)
