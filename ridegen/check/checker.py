@@ -281,13 +281,14 @@ def _filter(outcome: PropertyResult, prop_filter: Filter) -> None:
 
 
 def _multi(prop: Property, options: Options, outcome: PropertyResult) -> None:
-    """multi(...): each objective's nested operators first, then the LP on the product."""
+    """multi(...): each objective's nested operators first, then the weighted sums (or the
+    LP) on the product."""
     assert isinstance(prop.path, Multi) and prop.model is not None
     for objective in prop.path.objectives:
         _check_nested(objective, options, outcome)
     if options.exact:
         outcome.notes.append(
-            "multi: --exact does not apply; the linear program is solved in floating point"
+            "multi: --exact does not apply; multi(...) is solved in floating point"
         )
     answer = outcome.multi = multi_objective(prop, options.method, options.epsilon)
     mdp = answer.product.model.mdp

@@ -167,7 +167,7 @@ class FilterOp(Expr):
 @dataclass(frozen=True, eq=False, slots=True)
 class MultiOp(Expr):
     """``multi(objective, ...)``: PRISM's multi-objective query, each objective a P operator
-    (one of them may be a query, Pmax=? or Pmin=?; the others are bounds)."""
+    (one or two of them may be queries, Pmax=? or Pmin=?; the others are bounds)."""
 
     objectives: tuple[Expr, ...]
 
