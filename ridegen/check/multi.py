@@ -437,6 +437,23 @@ def _staying(mdp: MDP, component: np.ndarray) -> np.ndarray:
     return staying
 
 
+def _policy_chain(system: MaybeSystem, share: np.ndarray) -> sp.csr_array:
+    """The chain over the transient states of a policy taking row r with probability
+    ``share[r]`` (the rest of each state's probability stops, or leaves Q?)."""
+    own = sp.csr_array((np.ones(system.n_rows), (system.row_state, np.arange(system.n_rows))),
+                       shape=(system.n_states, system.n_rows))  # fmt: skip
+    return sp.csr_array(own @ sp.csr_array(sp.diags_array(share) @ system.matrix))
+
+
+def _reached(chain: sp.csr_array, start: int) -> np.ndarray:
+    """The states the chain reaches from ``start``."""
+    graph = sp.csr_array((np.ones(chain.nnz), chain.indices, chain.indptr), shape=chain.shape)
+    order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
+    seen = np.zeros(chain.shape[0], dtype=bool)
+    seen[order] = True
+    return seen
+
+
 def _policy_values(
     mdp: MDP,
     system: MaybeSystem,
@@ -462,9 +479,7 @@ def _policy_values(
     share = choice_probability[system.choices]
     rows_all = mdp.matrix[system.choices]
     k = system.n_states
-    own = sp.csr_array((np.ones(system.n_rows), (system.row_state, np.arange(system.n_rows))),
-                       shape=(k, system.n_rows))  # fmt: skip
-    chain = sp.csr_array(own @ sp.csr_array(sp.diags_array(share) @ system.matrix))
+    chain = _policy_chain(system, share)
     leaves_row = (share > 0) & ~system.closed
     stop = stop_probability[system.states]
     leaving = (stop > 0) | (np.bincount(system.row_state[leaves_row], minlength=k) > 0)
@@ -476,13 +491,10 @@ def _policy_values(
         choice_probability[np.isin(mdp.choice_state, states)] = 0.0
         stop_probability[states] = 1.0
         share = choice_probability[system.choices]
-        chain = sp.csr_array(own @ sp.csr_array(sp.diags_array(share) @ system.matrix))
+        chain = _policy_chain(system, share)
         stop = stop_probability[system.states]
     start = int(np.searchsorted(system.states, initial))
-    graph = sp.csr_array((np.ones(chain.nnz), chain.indices, chain.indptr), shape=chain.shape)
-    order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
-    seen = np.zeros(k, dtype=bool)
-    seen[order] = True
+    seen = _reached(chain, start)
     solver = ChainSolver(sp.csr_array(chain[seen][:, seen]))
     local_start = int(np.searchsorted(np.flatnonzero(seen), start))
     values, errors = [], []
@@ -862,17 +874,12 @@ def _mixture_measures(
     k = system.n_states
     x = np.zeros(system.n_rows + len(stopping))
     start = int(np.searchsorted(system.states, initial))
-    own = sp.csr_array((np.ones(system.n_rows), (system.row_state, np.arange(system.n_rows))),
-                       shape=(k, system.n_rows))  # fmt: skip
     for vertex, weight in zip(vertices, mixture, strict=True):
         if weight <= 0:
             continue
         share = vertex.choice_probability[system.choices]
-        chain = sp.csr_array(own @ sp.csr_array(sp.diags_array(share) @ system.matrix))
-        graph = sp.csr_array((np.ones(chain.nnz), chain.indices, chain.indptr), shape=chain.shape)
-        order = breadth_first_order(graph, start, directed=True, return_predecessors=False)
-        seen = np.zeros(k, dtype=bool)
-        seen[order] = True
+        chain = _policy_chain(system, share)
+        seen = _reached(chain, start)
         inner = sp.csr_array(chain[seen][:, seen])
         unit = np.zeros(int(seen.sum()))
         unit[int(np.searchsorted(np.flatnonzero(seen), start))] = 1.0
