@@ -140,19 +140,12 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
     n = mdp.n_states
     initial = mdp.initial_state
     done = found.automaton.accepting[found.automaton_state]
-    reachable = _reachable(mdp, initial)
-    transient = reachable & ~done
+    transient = ~done  # the product holds only what the initial state reaches
     system = maybe_system(mdp, np.zeros(n, dtype=bool), transient)
     component = np.full(n, -1, dtype=np.int64)
     component[system.states] = end_components(system)
     may_stop = component[system.states] >= 0
     stopping = np.flatnonzero(may_stop)
-    rows = mdp.matrix[system.choices]
-    final = done & reachable
-    # per objective: the rows' probability into absorbing states where its automaton accepted,
-    # and whether each transient state has accepted (what stopping there gives)
-    into = [rows @ (final & a).astype(np.float64) for a in accepted]
-    stopped = [a[system.states[stopping]].astype(np.float64) for a in accepted]
     objectives = path.objectives
     signs = [-1.0 if isinstance(o.path, Ltl) and o.path.negated else 1.0 for o in objectives]
     offsets = [1.0 if s < 0 else 0.0 for s in signs]  # P[phi] = offset + sign * accepted
@@ -169,19 +162,29 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
     }
     upper: float | None = None
     x = np.zeros(variables)
+
+    def pareto(points: list[ParetoPoint], error: float) -> MultiResult:
+        return MultiResult(
+            found, True, tuple(p.values for p in points), [], np.zeros(mdp.n_choices),
+            np.zeros(n), _staying(mdp, component), np.zeros(n, dtype=bool), verdicts,
+            _pareto_precision(points, error, stats), stats, [], points, error,
+        )  # fmt: skip
+
     if not transient[initial]:
         values = [offsets[i] + signs[i] * float(accepted[i][initial]) for i in range(len(signs))]
         solver_values = values
         feasible = _meets_all(objectives, values)
         if path.pareto:
-            point = ParetoPoint((values[0], values[1]), (0.0, 0.0))
-            return MultiResult(
-                found, True, (point.values,), [], np.zeros(mdp.n_choices), np.zeros(n),
-                _staying(mdp, component), np.zeros(n, dtype=bool), verdicts,
-                _pareto_precision([point], 0.0, stats), stats, [], [point], 0.0,
-            )  # fmt: skip
+            return pareto([ParetoPoint((values[0], values[1]), (0.0, 0.0))], 0.0)
     elif not weighted:
-        measures = [np.concatenate([into[i], stopped[i]]) for i in range(len(signs))]
+        # per objective: the rows' probability into absorbing states where its automaton
+        # accepted, then whether each stopping state has accepted (what stopping gives)
+        rows = mdp.matrix[system.choices]
+        measures = [
+            np.concatenate([rows @ (done & a).astype(np.float64),
+                            a[system.states[stopping]].astype(np.float64)])
+            for a in accepted
+        ]  # fmt: skip
         try:
             outcome = _solve_lp(system, stopping, initial, measures, signs, offsets, objectives,
                                 path.query)  # fmt: skip
@@ -209,18 +212,16 @@ def multi_objective(prop: Property, method: str = "auto", epsilon: float = 1e-10
             (a if s > 0 else ~a).astype(np.float64) for a, s in zip(accepted, signs, strict=True)
         ]
 
+        stoppable = np.zeros(n, dtype=bool)
+        stoppable[system.states[may_stop]] = True
+
         def solve_vertex(weights: np.ndarray) -> _Vertex:
-            return _weighted_vertex(mdp, system, transient, done, may_stop, holds, larger,
-                                    weights, accepted, signs, offsets)  # fmt: skip
+            return _weighted_vertex(mdp, system, transient, done, may_stop, stoppable, holds,
+                                    larger, weights, accepted, signs, offsets)  # fmt: skip
 
         if path.pareto:
-            points, error, rounds = _pareto_curve(solve_vertex, larger, epsilon)
-            stats["weighted_solves"] = rounds
-            return MultiResult(
-                found, True, tuple(p.values for p in points), [], np.zeros(mdp.n_choices),
-                np.zeros(n), _staying(mdp, component), np.zeros(n, dtype=bool), verdicts,
-                _pareto_precision(points, error, stats), stats, [], points, error,
-            )  # fmt: skip
+            points, error, stats["weighted_solves"] = _pareto_curve(solve_vertex, larger, epsilon)
+            return pareto(points, error)
         refined = _weighted_sums(solve_vertex, len(objectives), path.query, thresholds, epsilon)
         stats["weighted_solves"] = len(refined.vertices)
         stats["weighted_rounds"] = refined.rounds
@@ -311,19 +312,6 @@ def _verdicts(path: Multi, automata: list, parts: np.ndarray) -> list[str]:
             said.append(f"{i + 1} {verdict}")
         words.append(", ".join(said))
     return words
-
-
-def _reachable(mdp: MDP, initial: int) -> np.ndarray:
-    """The states reachable from the initial state by any choices."""
-    graph = sp.csr_array(
-        (np.ones(mdp.n_transitions), mdp.transition_target,
-         mdp.transition_start[mdp.choice_start]),
-        shape=(mdp.n_states, mdp.n_states),
-    )  # fmt: skip
-    order = breadth_first_order(graph, initial, directed=True, return_predecessors=False)
-    reachable = np.zeros(mdp.n_states, dtype=bool)
-    reachable[order] = True
-    return reachable
 
 
 @dataclass
@@ -690,6 +678,7 @@ def _weighted_vertex(
     transient: np.ndarray,
     done: np.ndarray,
     may_stop: np.ndarray,
+    stoppable: np.ndarray,
     holds: list[np.ndarray],
     larger: list[bool],
     weights: np.ndarray,
@@ -699,15 +688,14 @@ def _weighted_vertex(
 ) -> _Vertex:
     """The policy optimal for the weighted sum of the objectives (each counted as its
     probability where larger is better, else as 1 minus it), by Pmax on :func:`_encoded`,
-    and the objectives' probabilities under it."""
+    and the objectives' probabilities under it. ``may_stop`` marks the end-component states
+    among the system's, ``stoppable`` the same states among the product's."""
     n = mdp.n_states
     worth = np.zeros(n)
     for w, held, up in zip(weights, holds, larger, strict=True):
         worth += w * (held if up else 1.0 - held)
     worth = np.clip(worth / max(float(weights.sum()), 1e-300), 0.0, 1.0)
-    may_stop_global = np.zeros(n, dtype=bool)
-    may_stop_global[system.states[may_stop]] = True
-    encoded, product_choice = _encoded(mdp, done, may_stop_global, worth)
+    encoded, product_choice = _encoded(mdp, done, stoppable, worth)
     goal = np.zeros(encoded.n_states, dtype=bool)
     goal[n] = True
     solved = until(encoded, np.ones(encoded.n_states, dtype=bool), goal, True, exact=False)
