@@ -244,6 +244,11 @@ def policy_rows(result: PropertyResult, states: np.ndarray) -> list[PolicyRow]:
     return rows
 
 
+def action_labels(mdp: MDP) -> list[str]:
+    """Each action's name as the report prints it: ``(unlabelled)`` for the unnamed one."""
+    return [a or "(unlabelled)" for a in mdp.actions]
+
+
 def _policy_actions(result: PropertyResult, states: np.ndarray | None = None) -> list[str | None]:
     """The chosen action of each of ``states`` (every state by default; ``(unlabelled)`` for
     an unlabelled command), None where the policy makes no choice, by array operations (10^6
@@ -255,7 +260,7 @@ def _policy_actions(result: PropertyResult, states: np.ndarray | None = None) ->
     actions = np.full(mdp.n_states if states is None else len(states), None, dtype=object)
     if choice is not None:
         chosen = choice >= 0
-        labels = np.array([a or "(unlabelled)" for a in mdp.actions], dtype=object)
+        labels = np.array(action_labels(mdp), dtype=object)
         actions[chosen] = labels[mdp.choice_action[choice[chosen]]]
     return actions.tolist()
 
@@ -569,7 +574,7 @@ def multi_policy_rows(result: PropertyResult, states: np.ndarray) -> list[tuple[
     answer = result.multi
     assert answer is not None
     mdp = answer.product.model.mdp
-    labels = [a or "(unlabelled)" for a in mdp.actions]
+    labels = action_labels(mdp)
     rows = []
     for state in states.tolist():
         first, last = int(mdp.choice_start[state]), int(mdp.choice_start[state + 1])
@@ -957,7 +962,7 @@ def _json_multi(result: PropertyResult) -> dict:
         entry["notes"] = list(result.notes)
     if answer.feasible:
         done = found.automaton.accepting[found.automaton_state]
-        labels = [a or "(unlabelled)" for a in mdp.actions]
+        labels = action_labels(mdp)
         policy = []
         for state in np.flatnonzero(~done).tolist():
             first, last = int(mdp.choice_start[state]), int(mdp.choice_start[state + 1])
@@ -982,7 +987,7 @@ def _json_multi(result: PropertyResult) -> dict:
 def _json_vertex_policy(mdp: MDP, choice: np.ndarray) -> list[dict]:
     """A Pareto point's deterministic policy: its action, or stopping, in each product state
     it reaches where it decides."""
-    labels = [a or "(unlabelled)" for a in mdp.actions]
+    labels = action_labels(mdp)
     rows = []
     for state in np.flatnonzero(choice != -2).tolist():
         c = int(choice[state])
