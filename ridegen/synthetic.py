@@ -193,3 +193,90 @@ def grid_road_map(
             roads = (east(r, c), north(r, c), west(r, c), south(r, c))
             regions[name] = Region(name, INTERSECTION, ("S",), roads, arity=4)
     return RoadMap(regions=regions, start=("W0", "I0_0"))
+
+
+def city_layout(intersections: int, state: np.random.RandomState) -> tuple[np.ndarray, np.ndarray]:
+    """The plan of :func:`city_road_map`: intersection positions (n x 2) and its roads between
+    intersections as index pairs (i < j), those of the largest connected part only.
+
+    The points are uniform in the unit square; the roads are edges of their Delaunay
+    triangulation taken shortest first while both ends have fewer than 4 (so no two cross).
+    """
+    from scipy.sparse import coo_array
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import Delaunay
+
+    if intersections < 3:
+        raise ValueError("a city needs at least three intersections")
+    points = state.random_sample((intersections, 2))
+    triangles = Delaunay(points).simplices
+    edges = np.sort(
+        np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [0, 2]]])
+    )
+    edges = np.unique(edges, axis=0)
+    lengths = np.hypot(*(points[edges[:, 0]] - points[edges[:, 1]]).T)
+    degree = np.zeros(intersections, dtype=np.int64)
+    kept = []
+    for i, j in edges[np.argsort(lengths, kind="stable")].tolist():
+        if degree[i] < 4 and degree[j] < 4:
+            kept.append((i, j))
+            degree[i] += 1
+            degree[j] += 1
+    pairs = np.asarray(kept, dtype=np.int64)
+    graph = coo_array(
+        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(intersections, intersections)
+    )
+    _, component = connected_components(graph, directed=False)
+    inside = component == np.bincount(component).argmax()
+    return points, pairs[inside[pairs[:, 0]]]
+
+
+def city_road_map(intersections: int, *, unsafe: float = 0.1, seed: int = DEFAULT_SEED) -> RoadMap:
+    """A random city of at most ``intersections`` 3- and 4-way intersections, without trials.
+
+    An irregular planar road network beside :func:`grid_road_map`'s regular one, laid out by
+    :func:`city_layout`. Intersection ``I{i}``; road ``R{i}_{j}`` joins ``I{i}`` and ``I{j}``;
+    an intersection left with fewer than 3 roads gets dead-end stubs ``X{i}_{k}`` into its
+    widest angular gaps. The robot starts on the stub ``Home`` into the intersection nearest
+    the south-west corner; the stub ``Goal`` (``S``, ``D``) leaves the one nearest the
+    north-east corner (each the nearest with fewer than 4 roads). Roads between intersections
+    are Unsafe (``U``) with probability ``unsafe``, every other region Safe (``S``). Each
+    intersection lists its roads counter-clockwise by their direction.
+    """
+    state = np.random.RandomState(seed)
+    points, pairs = city_layout(intersections, state)
+    nodes = np.unique(pairs)
+    roads: dict[int, list[tuple[float, str]]] = {int(i): [] for i in nodes}
+    regions: dict[str, Region] = {}
+    hazard = state.random_sample(len(pairs)) < unsafe
+    for (i, j), is_unsafe in zip(pairs.tolist(), hazard.tolist(), strict=True):
+        name = f"R{i}_{j}"
+        regions[name] = Region(name, ROAD, ("U",) if is_unsafe else ("S",))
+        dx, dy = points[j] - points[i]
+        roads[i].append((float(np.arctan2(dy, dx)), name))
+        roads[j].append((float(np.arctan2(-dy, -dx)), name))
+
+    def nearest(x: float, y: float) -> int:
+        free = [i for i in roads if len(roads[i]) < 4]
+        if not free:
+            raise ValueError("every intersection of this city has 4 roads: try another seed")
+        return min(free, key=lambda i: float(np.hypot(points[i, 0] - x, points[i, 1] - y)))
+
+    def add_stub(i: int, name: str, properties: tuple[str, ...]) -> None:
+        angles = sorted(angle for angle, _ in roads[i])
+        gaps = np.diff([*angles, angles[0] + 2 * np.pi])
+        widest = int(np.argmax(gaps))
+        direction = float(np.angle(np.exp(1j * (angles[widest] + gaps[widest] / 2))))
+        roads[i].append((direction, name))
+        regions[name] = Region(name, ROAD, properties)
+
+    home = nearest(0.0, 0.0)
+    add_stub(home, "Home", ("S",))
+    add_stub(nearest(1.0, 1.0), "Goal", ("S", "D"))
+    for i in nodes.tolist():
+        for k in range(3 - len(roads[i])):
+            add_stub(i, f"X{i}_{k}", ("S",))
+    for i in nodes.tolist():
+        listed = tuple(name for _, name in sorted(roads[i]))
+        regions[f"I{i}"] = Region(f"I{i}", INTERSECTION, ("S",), listed, arity=len(listed))
+    return RoadMap(regions=regions, start=("Home", f"I{home}"))

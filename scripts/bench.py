@@ -1,18 +1,21 @@
 #!/usr/bin/env python3
-"""Benchmark ridegen against Storm on grid environments, in one run, and print a table.
+"""Benchmark ridegen against Storm on grid or city environments, in one run, and print a table.
 
 For each size, a k x (k+1) grid of 4-way intersections (8 k (k+1) MDP states; dead-end stubs on
-the border, a seeded tenth of the roads Unsafe, one Destination) is written in ridegen's
-environment format with synthetic trial counts, exported with ridegen (timed), checked with
-ridegen on Pmax=? [ "is_S" U "is_D" ] or --property (timed: parse, build, solve), and, when
-stormpy is installed and the size is within --storm-max-states, checked with Storm on the same
-.nm file. --steps-reward appends a reward structure "steps" (1 a step) to each export, for
+the border, a seeded tenth of the roads Unsafe, one Destination), or with --map city a random
+planar road network of at most k 3- and 4-way intersections (ridegen.synthetic.city_road_map:
+about 7.7 k states; dead ends, a tenth of the roads Unsafe, one Destination) is written in
+ridegen's environment format with synthetic trial counts, exported with ridegen (timed),
+checked with ridegen on Pmax=? [ "is_S" U "is_D" ] or --property (timed: parse, build, solve),
+and, when stormpy is installed and the size is within --storm-max-states, checked with Storm on
+the same .nm file. --steps-reward appends a reward structure "steps" (1 a step) to each export, for
 expected times such as R{"steps"}min=? [ F "is_D" ].
 Every step runs in its own process, so that each peak memory is its own. Times are wall-clock
 seconds on a shared machine: compare them as ratios within one run.
 
     python scripts/bench.py                      # sizes 11, 29, 99 (1,056 to 79,200 states)
     python scripts/bench.py --sizes 11,35,99,353 --json bench.json     # up to 10^6 states
+    python scripts/bench.py --map city --sizes 140,1300,10300,130000 --json city.json
     python scripts/bench.py --sizes 5,11,35 --methods auto,lp,pi,ii,vi --no-storm
     python scripts/bench.py --sizes 99,353 --no-storm --property 'Pmin=? [ "is_S" U "is_D" ]'
     python scripts/bench.py --sizes 99,353 --no-storm --steps-reward \
@@ -43,6 +46,7 @@ if TYPE_CHECKING:
 PROPERTY = 'Pmax=? [ "is_S" U "is_D" ]'
 STEPS_REWARD = 'rewards "steps"\n  true : 1;\nendrewards\n'
 DEFAULT_SIZES = "11,29,99"
+DEFAULT_CITY = "140,1300,10300"
 
 
 def peak_megabytes() -> float:
@@ -53,14 +57,19 @@ def peak_megabytes() -> float:
 # workers: one step each, in a process of its own; they print one JSON line
 
 
-def work_generate(k: int, yaml_path: str) -> dict:
+def work_generate(kind: str, k: int, yaml_path: str) -> dict:
     from ridegen.environment import format_road_map
-    from ridegen.synthetic import grid_road_map, synthetic_road_map
+    from ridegen.synthetic import city_road_map, grid_road_map, synthetic_road_map
 
     start = time.perf_counter()
-    road_map = synthetic_road_map(grid_road_map(k, k + 1))
-    Path(yaml_path).write_text(format_road_map(road_map, f"benchmark grid {k} x {k + 1}"))
+    topology = grid_road_map(k, k + 1) if kind == "grid" else city_road_map(k)
+    road_map = synthetic_road_map(topology)
+    Path(yaml_path).write_text(format_road_map(road_map, f"benchmark {map_name(kind, k)}"))
     return {"seconds": time.perf_counter() - start}
+
+
+def map_name(kind: str, k: int) -> str:
+    return f"grid {k} x {k + 1}" if kind == "grid" else f"city of {k:,} intersections"
 
 
 def work_export(yaml_path: str, model_path: str) -> dict:
@@ -205,7 +214,7 @@ def work_storm(model_path: str, values_path: str, text: str) -> dict:
 
 
 WORKERS = {
-    "generate": lambda a: work_generate(int(a[0]), a[1]),
+    "generate": lambda a: work_generate(a[0], int(a[1]), a[2]),
     "export": lambda a: work_export(a[0], a[1]),
     "check": lambda a: work_check(a[0], a[1], a[2], a[3]),
     "storm": lambda a: work_storm(a[0], a[1], a[2]),
@@ -245,28 +254,29 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
     print(HEADER)
     print("|" + " --- |" * (HEADER.count("|") - 1), flush=True)
     for k in [int(x) for x in args.sizes.split(",")]:
-        yaml_path, model_path = folder / f"grid{k}.yaml", folder / f"grid{k}.nm"
-        row: dict = {"k": k, "grid": f"{k} x {k + 1}"}
-        row["generate"] = run_worker("generate", str(k), str(yaml_path))
+        stem = f"{args.map}{k}"
+        yaml_path, model_path = folder / f"{stem}.yaml", folder / f"{stem}.nm"
+        row: dict = {"k": k, "map": map_name(args.map, k)}
+        row["generate"] = run_worker("generate", args.map, str(k), str(yaml_path))
         row["export"] = run_worker("export", str(yaml_path), str(model_path))
         if args.steps_reward and model_path.exists():
             with model_path.open("a") as model_file:
                 model_file.write(STEPS_REWARD)
         for method in args.methods.split(","):
-            values = folder / f"grid{k}.{method}.npy"
+            values = folder / f"{stem}.{method}.npy"
             row[f"check_{method}"] = run_worker(
                 "check", str(model_path), method, str(values), args.property
             )
         main = row[f"check_{args.methods.split(',')[0]}"]
         if "error" not in main:
-            first = np.load(folder / f"grid{k}.{args.methods.split(',')[0]}.npy")
+            first = np.load(folder / f"{stem}.{args.methods.split(',')[0]}.npy")
             for method in args.methods.split(",")[1:]:
                 if "error" not in row[f"check_{method}"]:
-                    ours = np.load(folder / f"grid{k}.{method}.npy")
+                    ours = np.load(folder / f"{stem}.{method}.npy")
                     row[f"check_{method}"]["main_difference"] = float(np.abs(ours - first).max())
-        states = main.get("states", 8 * k * (k + 1))
+        states = main.get("states", 8 * k * (k + 1) if args.map == "grid" else 8 * k)
         if have_storm and states <= args.storm_max_states:
-            storm_values = folder / f"grid{k}.storm.npy"
+            storm_values = folder / f"{stem}.storm.npy"
             row["storm"] = run_worker(
                 "storm", str(model_path), str(storm_values), args.property,
                 timeout=args.storm_timeout,
@@ -274,7 +284,7 @@ def benchmark(args: argparse.Namespace) -> list[dict]:
             if "error" not in row["storm"]:
                 theirs = np.load(storm_values)
                 for method in args.methods.split(","):
-                    ours = np.load(folder / f"grid{k}.{method}.npy")
+                    ours = np.load(folder / f"{stem}.{method}.npy")
                     row[f"check_{method}"]["storm_difference"] = float(np.abs(ours - theirs).max())
         rows.append(row)
         print_row(row, args.methods.split(","), flush=True)
@@ -341,7 +351,7 @@ def print_row(row: dict, methods: list[str], flush: bool = False) -> None:
     export = row["export"]
     storm = row.get("storm", {})
     if "error" in check:
-        print(f"| {row['grid']} grid | check failed: {check['error']} |")
+        print(f"| {row['map']} | check failed: {check['error']} |")
         return
     ratio = storm["total"] / check["total"] if "total" in storm else None
     storm_times = (
@@ -382,7 +392,17 @@ def print_row(row: dict, methods: list[str], flush: bool = False) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sizes", default=DEFAULT_SIZES, help="grid sizes k (k x (k+1) grid)")
+    parser.add_argument(
+        "--map",
+        choices=("grid", "city"),
+        default="grid",
+        help="grid: k x (k+1) 4-way intersections; city: a random planar network of k",
+    )
+    parser.add_argument(
+        "--sizes",
+        default=None,
+        help=f"sizes k, comma-separated (default: grid {DEFAULT_SIZES}, city {DEFAULT_CITY})",
+    )
     parser.add_argument(
         "--methods", default="auto", help="ridegen methods, comma-separated (first: main table)"
     )
@@ -402,6 +422,8 @@ def main() -> None:
     if args.worker:
         print(json.dumps(WORKERS[args.worker[0]](args.worker[1:])))
         return
+    if args.sizes is None:
+        args.sizes = DEFAULT_SIZES if args.map == "grid" else DEFAULT_CITY
     rows = benchmark(args)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")

@@ -105,6 +105,46 @@ def test_ride_matches_storm_in_every_state(ride_model: Path, name: str) -> None:
     assert [Fraction(v) for v in prop["values_exact"]] == exact
 
 
+@pytest.mark.parametrize("direction", ["max", "min"])
+def test_a_random_city_matches_storm_and_its_policy_attains_the_values(
+    tmp_path: Path, direction: str
+) -> None:
+    """An irregular road network (3- and 4-way intersections, dead ends), exported and checked
+    as a user would: every state's value equals Storm's, exactly and in floating point, and the
+    policy's own chain, solved by Storm, has those values."""
+    from check_models import restricted, storm_mdp
+    from check_models import storm_values as storm_mdp_values
+    from references import policy_iteration
+
+    from ridegen.environment import format_road_map
+    from ridegen.synthetic import city_road_map, synthetic_road_map
+
+    environment = tmp_path / "city.yaml"
+    road_map = synthetic_road_map(city_road_map(60, seed=60), seed=61)
+    environment.write_text(format_road_map(road_map, "a city of 60 intersections"))
+    model = tmp_path / "city.nm"
+    code, _, err = run("export", str(environment), "-o", str(model))
+    assert code == 0, err
+    prop = f'P{direction}=? [ "is_S" U "is_D" ]'
+    result = check_json(str(model), "--prop", prop)["properties"][0]
+    ours = result["values"]
+    assert 0.05 < result["result"] < 0.95 if direction == "max" else result["result"] < 1e-6
+    theirs = storm_values(model, prop)
+    assert len(ours) == len(theirs) > 400
+    assert max(abs(a - b) for a, b in zip(ours, theirs, strict=True)) <= 1e-9
+    assert [Fraction(v) for v in result["values_exact"]] == storm_values(model, prop, exact=True)
+    mdp = load_model(read_source(str(model))).mdp
+    action = {row["state"]: row["action"] for row in result["policy"]}
+    chosen = [action.get(mdp.state_name(s)) for s in mdp.choice_state.tolist()]
+    allowed = np.array(
+        [a is None or mdp.action_of(c) == a for c, a in enumerate(chosen)], dtype=bool
+    )
+    assert np.bincount(mdp.choice_state[allowed]).max() == 1 or direction == "min"
+    chain = storm_mdp(restricted(mdp, allowed), mdp.labels["is_S"], mdp.labels["is_D"])
+    attained = storm_mdp_values(chain, direction == "max", environment=policy_iteration())
+    assert max(abs(a - b) for a, b in zip(ours, attained, strict=True)) <= 1e-9
+
+
 # The likeliest first step (to x=1, 0.6) leads to paths of at most 0.6 * 0.55 * 0.1; the most
 # likely path goes through x=2 (0.4). Following likeliest steps from x=1 loops at x=3.
 ROUTE_MODEL = """mdp

@@ -25,7 +25,7 @@ from ridegen.prism import load_model
 from ridegen.prism.explore import state_names_from_comments
 from ridegen.prism.flat import command_patterns, read_flat
 from ridegen.regions import build_mdp
-from ridegen.synthetic import grid_road_map, synthetic_road_map
+from ridegen.synthetic import city_road_map, grid_road_map, synthetic_road_map
 
 ARRAYS = (
     "choice_start",
@@ -90,6 +90,12 @@ def test_shipped_models(name: str) -> None:
 @pytest.mark.parametrize(("rows", "cols"), [(1, 1), (2, 3), (5, 4)])
 def test_generated_grids(rows: int, cols: int) -> None:
     mdp = build_mdp(synthetic_road_map(grid_road_map(rows, cols), seed=rows * 10 + cols))
+    assert assert_equivalent(export_text(mdp))
+
+
+@pytest.mark.parametrize("intersections", [3, 40])
+def test_generated_cities(intersections: int) -> None:
+    mdp = build_mdp(synthetic_road_map(city_road_map(intersections, seed=intersections)))
     assert assert_equivalent(export_text(mdp))
 
 

@@ -18,7 +18,14 @@ from test_environment import RIDE_CCW, RIDE_PROPERTIES, RIDE_ROAD_ENDS
 from ridegen.environment import RoadMap, load_environment, validate_road_map
 from ridegen.mdp import MDP
 from ridegen.regions import build_mdp, label_name
-from ridegen.synthetic import NoiseModel, grid_road_map, synthetic_road_map, synthetic_trials
+from ridegen.synthetic import (
+    NoiseModel,
+    city_layout,
+    city_road_map,
+    grid_road_map,
+    synthetic_road_map,
+    synthetic_trials,
+)
 
 # the documented numbering, derived by hand: pairs by first region in file order (R1..R9,
 # I1..I5); a road's intersections in file order, an intersection's roads counter-clockwise
@@ -238,3 +245,75 @@ def test_grid_is_all_four_way_and_builds() -> None:
     assert mdp.n_states == 8 * 12  # each of the 4 roads of each intersection: 2 pairs
     assert mdp.state_name(mdp.initial_state) == "W0-I0_0"
     assert mdp.labels["is_D"].sum() == 1
+
+
+def _crossing(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Whether segments a-b and c-d (arrays of points) cross at a point inside both."""
+
+    def turn(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.sign(
+            (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+        )
+
+    return (turn(a, b, c) * turn(a, b, d) < 0) & (turn(c, d, a) * turn(c, d, b) < 0)
+
+
+def test_crossing_sees_a_cross_and_not_a_corner() -> None:
+    o, x, y, xy = (np.array(p, dtype=float) for p in ((0, 0), (1, 0), (0, 1), (1, 1)))
+    assert _crossing(o, xy, x, y) and not _crossing(o, x, o, y) and not _crossing(o, x, y, xy)
+
+
+def test_city_roads_never_cross_and_join_one_part() -> None:
+    points, pairs = city_layout(400, np.random.RandomState(7))
+    assert len(points) == 400 and np.all(pairs[:, 0] < pairs[:, 1])
+    i, j = np.triu_indices(len(pairs), 1)
+    first, second = pairs[i], pairs[j]
+    apart = ~np.any(first[:, :, None] == second[:, None, :], axis=(1, 2))
+    ends = points[first[apart]], points[second[apart]]
+    assert not np.any(_crossing(ends[0][:, 0], ends[0][:, 1], ends[1][:, 0], ends[1][:, 1]))
+    degree = np.bincount(pairs.ravel())
+    assert degree.max() <= 4
+    graph = sp.coo_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(400, 400))
+    reached = breadth_first_order(
+        graph, int(pairs[0, 0]), directed=False, return_predecessors=False
+    )
+    assert len(reached) == len(np.unique(pairs)) > 350  # the largest part is nearly all
+
+
+def test_city_intersections_list_their_roads_counter_clockwise() -> None:
+    points, _ = city_layout(200, np.random.RandomState(3))
+    road_map = city_road_map(200, seed=3)
+    validate_road_map(synthetic_road_map(road_map))
+    intersections = [r for r in road_map.regions.values() if r.kind == "intersection"]
+    assert {len(r.roads) for r in intersections} == {3, 4}
+    for region in intersections:
+        here = int(region.name[1:])
+        angles = []
+        for road in region.roads:
+            if road.startswith("R"):
+                i, j = (int(end) for end in road[1:].split("_"))
+                there = points[j if i == here else i]
+                angles.append(np.arctan2(*(there - points[here])[::-1]))
+        turns = np.diff(angles) % (2 * np.pi)
+        assert turns.sum() < 2 * np.pi, region  # one turn round, counter-clockwise
+
+
+def test_city_is_seeded_connected_and_reaches_the_goal() -> None:
+    road_map = city_road_map(150, seed=11)
+    assert road_map == city_road_map(150, seed=11)
+    assert road_map != city_road_map(150, seed=12)
+    mdp = build_mdp(synthetic_road_map(road_map))
+    assert mdp.state_name(mdp.initial_state).startswith("Home-I")
+    assert mdp.labels["is_D"].sum() == 1 and mdp.labels["is_U"].any()
+    steps = mdp.matrix.tocoo()
+    graph = sp.coo_array(
+        (steps.data, (mdp.choice_state[steps.row], steps.col)), shape=(mdp.n_states,) * 2
+    )
+    reached = breadth_first_order(graph.tocsr(), mdp.initial_state, return_predecessors=False)
+    assert len(reached) == mdp.n_states  # every pair of adjacent regions, from Home
+
+
+def test_city_refuses_too_few_intersections() -> None:
+    with pytest.raises(ValueError, match="at least three"):
+        city_road_map(2)
