@@ -139,8 +139,10 @@ def test_a_random_city_matches_storm_and_its_policy_attains_the_values(
     allowed = np.array(
         [a is None or mdp.action_of(c) == a for c, a in enumerate(chosen)], dtype=bool
     )
-    assert np.bincount(mdp.choice_state[allowed]).max() == 1 or direction == "min"
-    chain = storm_mdp(restricted(mdp, allowed), mdp.labels["is_S"], mdp.labels["is_D"])
+    safe, goal = mdp.labels["is_S"], mdp.labels["is_D"]
+    free = np.bincount(mdp.choice_state[allowed], minlength=mdp.n_states) > 1
+    assert not np.any(free & safe & ~goal)  # a choice wherever the formula leaves one to make
+    chain = storm_mdp(restricted(mdp, allowed), safe, goal)
     attained = storm_mdp_values(chain, direction == "max", environment=policy_iteration())
     assert max(abs(a - b) for a, b in zip(ours, attained, strict=True)) <= 1e-9
 
