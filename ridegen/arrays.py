@@ -83,3 +83,18 @@ class GroupReduction:
         for groups, entries in self.columns:
             result[groups] = ufunc(result[groups], values[entries])
         return result
+
+
+def concatenated_ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])``, vectorised."""
+    lengths = stops - starts
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    nonempty = lengths > 0
+    starts, lengths = starts[nonempty], lengths[nonempty]
+    offsets = np.cumsum(lengths) - lengths
+    steps = np.ones(total, dtype=np.int64)
+    steps[0] = starts[0]
+    steps[offsets[1:]] = starts[1:] - (starts[:-1] + lengths[:-1] - 1)
+    return np.cumsum(steps)

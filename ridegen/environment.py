@@ -22,18 +22,20 @@ from __future__ import annotations
 import contextlib
 import gc
 import re
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from functools import cached_property
 from typing import Any, TypeAlias
 
+import numpy as np
 import yaml
 
+from ridegen.arrays import unique
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.numbers import abridged, outside_doubles, unreadable
-from ridegen.trials import Counts, ScannedTrials, scan_trials
+from ridegen.scan import Counts, RegionLine, ScannedTrials, TrialTable, scan_trials
 
 IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -113,16 +115,24 @@ class Region:
 class RoadMap:
     """A partitioned environment of roads and intersections with its trial counts.
 
-    ``trials[(prev, curr)][controller][next] = count``. A road map read from a file keeps
-    its ``source``, so that later checks can point at the text (see :meth:`error`); one built
-    in code has none.
+    ``trials[(prev, curr)][controller][next] = count``: nested dicts, or the
+    :class:`~ridegen.scan.TrialTable` that the fast path reads (:attr:`trial_table` is the
+    table either way). A road map read from a file keeps its ``source``, so that later checks
+    can point at the text (see :meth:`error`); one built in code has none.
     """
 
     regions: dict[str, Region]
     start: Pair
-    trials: dict[Pair, dict[str, dict[str, int]]] = field(default_factory=dict)
+    trials: Counts = field(default_factory=dict)
     controllers: dict[str, tuple[str, ...]] = field(default_factory=dict)
     source: SourceText | None = field(default=None, compare=False, repr=False)
+
+    @cached_property
+    def trial_table(self) -> TrialTable:
+        """The trials in columns, for the checks and the MDP."""
+        if isinstance(self.trials, TrialTable):
+            return self.trials
+        return TrialTable.from_counts(self.trials)
 
     # topology -------------------------------------------------------------------------
 
@@ -140,6 +150,38 @@ class RoadMap:
     def adjacent(self, name: str) -> tuple[str, ...]:
         """An intersection's roads counter-clockwise; a road's intersections in file order."""
         return self._adjacency[name]
+
+    @cached_property
+    def state_index(self) -> StateIndex:
+        """The states (:func:`all_pairs`) as numbers of regions in file order; the topology
+        must have passed :func:`check_topology`."""
+        number = {name: k for k, name in enumerate(self.regions)}
+        previous: list[int] = []
+        current: list[int] = []
+        for name, k in number.items():
+            joined = self.adjacent(name)
+            previous.extend([k] * len(joined))
+            current.extend(map(number.__getitem__, joined))
+        return StateIndex(
+            np.asarray(previous, dtype=np.int64), np.asarray(current, dtype=np.int64), number
+        )
+
+    def controller_ranks(self, controllers: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Per region (file order) and controller name: the name's place among the region's
+        controllers, or -1 where it is not available; and how many each region has."""
+        kits: dict[tuple[str, ...], int] = {}
+        kit = np.fromiter(
+            (kits.setdefault(self.controllers_of(name), len(kits)) for name in self.regions),
+            dtype=np.int64,
+            count=len(self.regions),
+        )
+        ranks = np.full((len(kits), len(controllers)), -1, dtype=np.int64)
+        for names, k in kits.items():
+            for j, controller in enumerate(controllers):
+                if controller in names:
+                    ranks[k, j] = names.index(controller)
+        sizes = np.asarray([len(names) for names in kits], dtype=np.int64)
+        return ranks[kit], sizes[kit]
 
     def controllers_of(self, name: str) -> tuple[str, ...]:
         """The controllers available in a region: its own list, its kind's, or the default."""
@@ -178,7 +220,7 @@ class RoadMap:
             seen.update(dict.fromkeys(region.properties))
         return list(seen)
 
-    def with_trials(self, trials: dict[Pair, dict[str, dict[str, int]]]) -> RoadMap:
+    def with_trials(self, trials: Counts) -> RoadMap:
         return replace(self, trials=trials)
 
     # errors ---------------------------------------------------------------------------
@@ -195,6 +237,37 @@ class RoadMap:
         if node is None:
             return self.source.error(message, hint=hint)
         return self.source.error(message, node.line, node.column, hint)
+
+
+class StateIndex:
+    """A road map's states as pairs of region numbers, in the documented order, and the
+    state of any pair of numbers."""
+
+    def __init__(self, previous: np.ndarray, current: np.ndarray, number: dict[str, int]) -> None:
+        self.previous = previous
+        self.current = current
+        self.number = number
+        self.width = max(len(number), 1)
+        keys = previous * self.width + current
+        self._order = np.argsort(keys, kind="stable")
+        self._sorted = keys[self._order]
+
+    def __len__(self) -> int:
+        return len(self.previous)
+
+    def numbers(self, names: Iterable[str]) -> np.ndarray:
+        """The regions' numbers, -1 for names that are not regions."""
+        get = self.number.get
+        return np.asarray([get(name, -1) for name in names], dtype=np.int64)
+
+    def find(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """The state of each pair (previous[i], current[i]) of region numbers, -1 if none."""
+        keys = previous.astype(np.int64) * self.width + current
+        if not len(self._sorted):
+            return np.full(len(keys), -1, dtype=np.int64)
+        at = np.minimum(np.searchsorted(self._sorted, keys), len(self._sorted) - 1)
+        hit = (self._sorted[at] == keys) & (previous >= 0) & (current >= 0)
+        return np.where(hit, self._order[at], -1)
 
 
 @dataclass
@@ -272,12 +345,19 @@ def _parse_with(source: SourceText, scanned: ScannedTrials | None) -> Environmen
 
 
 def _read(source: SourceText, scanned: ScannedTrials | None) -> Environment:
-    """The file's shape; with ``scanned``, only the text before its trials goes through YAML."""
+    """The file's shape; with ``scanned``, only the text before its trials goes through YAML,
+    and of that not the regions where :func:`scan_regions` reads them."""
     reader = _Reader(source)
+    regions: dict[str, Region] | None = None
     if scanned is None:
         root = reader.compose()
     else:
-        root = _Reader(SourceText(source.text[: scanned.start], source.name)).compose()
+        head = source.text[: scanned.start]
+        if scanned.regions is not None:
+            regions = written_regions(scanned.regions.regions)
+            if regions is not None:
+                head = scanned.regions.blanked(head)
+        root = _Reader(SourceText(head, source.name)).compose()
     keys = reader.mapping(root, "the environment file")
     if scanned is not None and ("trials" in keys or "regions" not in keys or "states" in keys):
         raise RidegenError("not a road map with one trials section")
@@ -288,7 +368,8 @@ def _read(source: SourceText, scanned: ScannedTrials | None) -> Environment:
             keys["states"][0],
         )
     if "regions" in keys:
-        return reader.road_map(root, scanned.trials if scanned is not None else None)
+        trials = scanned.trials if scanned is not None else None
+        return reader.road_map(root, trials, regions)
     if "states" in keys:
         return reader.generic(root)
     raise reader.error(
@@ -296,6 +377,46 @@ def _read(source: SourceText, scanned: ScannedTrials | None) -> Environment:
         root,
         hint="see docs/environment.md for both forms",
     )
+
+
+REGION_KEYS = ("kind", "properties", "roads", "controllers")
+
+
+def written_regions(lines: list[RegionLine]) -> dict[str, Region] | None:
+    """The regions of :func:`scan_regions`'s lines, or None unless the YAML path reads each
+    line without an error (which it then reports, with its position): the same checks as
+    :meth:`_Reader.region`, as tests compare."""
+    regions: dict[str, Region] = {}
+    for name, entries in lines:
+        fields: dict[str, str | list[str]] = {}
+        for key, scalar, items in entries:
+            if key in fields or key not in REGION_KEYS:
+                return None
+            fields[key] = scalar if items is None else items
+        kind, properties = fields.get("kind"), fields.get("properties", [])
+        roads, controllers = fields.get("roads"), fields.get("controllers")
+        if name in regions or not isinstance(kind, str) or isinstance(properties, str):
+            return None
+        way = _WAY.fullmatch(kind)
+        if kind not in (ROAD, INTERSECTION) and way is None:
+            return None
+        if (kind == ROAD) != (roads is None) or isinstance(roads, str):
+            return None
+        if isinstance(controllers, str) or not PRISM_KEYWORDS.isdisjoint(controllers or ()):
+            return None
+        if any(
+            len(set(names)) != len(names) for names in (properties, roads or (), controllers or ())
+        ):
+            return None
+        regions[name] = Region(
+            name,
+            ROAD if kind == ROAD else INTERSECTION,
+            tuple(properties),
+            tuple(roads or ()),
+            tuple(controllers) if controllers is not None else None,
+            int(way.group(1)) if way is not None else None,
+        )
+    return regions
 
 
 class _Node:
@@ -592,8 +713,14 @@ class _Reader:
 
     # road map --------------------------------------------------------------------------
 
-    def road_map(self, root: _Node, scanned: Counts | None = None) -> RoadMap:
-        """The road map; its trials from the node tree, or already ``scanned`` from the text."""
+    def road_map(
+        self,
+        root: _Node,
+        scanned: TrialTable | None = None,
+        scanned_regions: dict[str, Region] | None = None,
+    ) -> RoadMap:
+        """The road map; its trials and regions from the node tree, or already ``scanned``
+        from the text."""
         top = self.mapping(root, "a road map", ("regions", "controllers", "start", "trials"))
         for required in ("start", "trials"):
             if required not in top and not (required == "trials" and scanned is not None):
@@ -602,12 +729,16 @@ class _Reader:
                     root,
                     hint="a road map has regions, start and trials (controllers is optional)",
                 )
-        regions = self.regions(top["regions"][1])
+        regions = scanned_regions or self.regions(top["regions"][1])
         controllers = self.kind_controllers(top["controllers"][1]) if "controllers" in top else {}
         start = self.start(top["start"][1])
+        trials: Counts
         if scanned is None:
             trials = self.trials(top["trials"][1], regions)
-        elif any(p not in regions or c not in regions for p, c in scanned):
+        elif any(
+            scanned.names[k] not in regions
+            for k in unique(np.concatenate((scanned.previous, scanned.current)))
+        ):
             raise RidegenError("a state names an unknown region")  # the YAML path says where
         else:
             trials = scanned
@@ -1046,40 +1177,90 @@ def _not_joined(road_map: RoadMap, a: str, b: str) -> str:
 
 
 def check_trials(road_map: RoadMap) -> None:
-    """Every available controller of every state is counted, and only those, with real outcomes."""
-    trials = road_map.trials
-    for pair, controllers in trials.items():
-        previous, current = pair
-        name = pair_name(pair)
-        if current not in road_map.adjacent(previous):
-            raise road_map.error(
-                f"{name} is not a state: {_not_joined(road_map, previous, current)}",
-                ("state", *pair),
-            )
-        available = road_map.controllers_of(current)
-        for controller, counts in controllers.items():
-            if controller not in available:
-                raise road_map.error(
-                    f"controller {controller} is not available in {current}, where {name} is; "
-                    f"{current} has {_listing(available)}",
-                    ("choice", *pair, controller),
-                )
-            check_counts(road_map, pair, controller, counts)
-        for controller in available:
-            if controller not in controllers:
-                raise road_map.error(
-                    f"controller {controller} at {name} has no trials; every controller "
-                    f"available in {current} ({_listing(available)}) must be counted",
-                    ("state", *pair),
-                )
-    missing = [pair for pair in all_pairs(road_map) if pair not in trials]
-    if missing:
-        names = _listing((pair_name(pair) for pair in missing), limit=5)
+    """Every available controller of every state is counted, and only those, with real outcomes.
+
+    The arrays of :attr:`RoadMap.trial_table` find the states that may be wrong; each of those,
+    in file order, is then checked by :func:`_check_state`, which says what is wrong and where.
+    """
+    table = road_map.trial_table
+    states = road_map.state_index
+    for row in _suspect_states(road_map, table, states):
+        pair = table.pair(row)
+        _check_state(road_map, pair, road_map.trials[pair])
+    region = states.numbers(table.names)
+    found = states.find(region[table.previous], region[table.current])
+    counted = np.zeros(len(states), dtype=bool)
+    counted[found[found >= 0]] = True
+    if not counted.all():
+        missing = np.flatnonzero(~counted)
+        regions = list(road_map.regions)
+        names = _listing(
+            (f"{regions[states.previous[k]]}-{regions[states.current[k]]}" for k in missing),
+            limit=5,
+        )
         raise road_map.error(
             f"no trials for state{'s' if len(missing) > 1 else ''} {names}",
             ("trials",),
             hint="every pair of adjacent regions is a state and needs trials for each controller",
         )
+
+
+def _suspect_states(road_map: RoadMap, table: TrialTable, states: StateIndex) -> np.ndarray:
+    """The rows of ``table`` that :func:`_check_state` might refuse (at least all that it
+    does), in file order."""
+    region = states.numbers(table.names)
+    previous, current = region[table.previous], region[table.current]
+    suspect = states.find(previous, current) < 0
+    current = np.maximum(current, 0)
+    ranks, sizes = road_map.controller_ranks(table.controllers)
+    n_choices = np.diff(table.choice_start)
+    choice_row = np.repeat(np.arange(table.n_states), n_choices)
+    at = current[choice_row]
+    bad_choice = ranks[at, table.choice_controller] < 0
+    suspect |= n_choices != sizes[current]  # none twice: so some available one is missing
+    outcome_choice = np.repeat(np.arange(len(at)), np.diff(table.outcome_start))
+    count = table.outcome_count
+    bad_outcome = (
+        (states.find(at[outcome_choice], region[table.outcome_region]) < 0)
+        | (count < 0)
+        | (count > MAX_COUNT)
+    )
+    bad_choice |= np.bincount(outcome_choice, weights=count > 0, minlength=len(at)) == 0
+    bad_choice |= np.bincount(outcome_choice, weights=bad_outcome, minlength=len(at)) > 0
+    suspect |= np.bincount(choice_row, weights=bad_choice, minlength=table.n_states) > 0
+    return np.flatnonzero(suspect)
+
+
+def _check_state(
+    road_map: RoadMap, pair: Pair, controllers: Mapping[str, Mapping[str, int]]
+) -> None:
+    """One state's trials: a state, every available controller counted, real outcomes."""
+    previous, current = pair
+    name = pair_name(pair)
+    for part in pair:
+        if part not in road_map.regions:
+            raise road_map.error(f"unknown region '{part}' in state {name}", ("state", *pair))
+    if current not in road_map.adjacent(previous):
+        raise road_map.error(
+            f"{name} is not a state: {_not_joined(road_map, previous, current)}",
+            ("state", *pair),
+        )
+    available = road_map.controllers_of(current)
+    for controller, counts in controllers.items():
+        if controller not in available:
+            raise road_map.error(
+                f"controller {controller} is not available in {current}, where {name} is; "
+                f"{current} has {_listing(available)}",
+                ("choice", *pair, controller),
+            )
+        check_counts(road_map, pair, controller, counts)
+    for controller in available:
+        if controller not in controllers:
+            raise road_map.error(
+                f"controller {controller} at {name} has no trials; every controller "
+                f"available in {current} ({_listing(available)}) must be counted",
+                ("state", *pair),
+            )
 
 
 def all_pairs(road_map: RoadMap) -> Iterator[Pair]:

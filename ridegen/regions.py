@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ridegen.arrays import concatenated_ranges
 from ridegen.environment import (
     Environment,
     GenericModel,
     Pair,
     RoadMap,
+    StateIndex,
     all_pairs,
-    pair_name,
 )
 from ridegen.mdp import MDP, ExactProbabilities, Variable
 
@@ -51,39 +52,41 @@ def build_mdp(environment: Environment) -> MDP:
 
 
 def road_map_mdp(road_map: RoadMap) -> MDP:
-    """The MDP of region pairs; the road map must have passed ``validate_road_map``."""
-    pairs = state_pairs(road_map)
-    n = len(pairs)
-    # state of (current, next) by current region, then next: string keys hash once, tuples not
-    state_of: dict[str, dict[str, int]] = {}
-    for k, (first, second) in enumerate(pairs):
-        state_of.setdefault(first, {})[second] = k
-    region_controllers = {name: road_map.controllers_of(name) for name in road_map.regions}
-    action_index: dict[str, int] = {}
-    choices_per_state = np.zeros(n, dtype=np.int64)
-    choice_action: list[int] = []
-    choice_size: list[int] = []
-    targets: list[int] = []
-    counts: list[int] = []
-    trials = road_map.trials
-    for k, pair in enumerate(pairs):
-        current = pair[1]
-        controllers = region_controllers[current]
-        choices_per_state[k] = len(controllers)
-        next_state = state_of[current].__getitem__
-        by_controller = trials[pair]
-        for controller in controllers:
-            outcomes = by_controller[controller]
-            choice_action.append(action_index.setdefault(controller, len(action_index)))
-            choice_size.append(len(outcomes))
-            targets.extend(map(next_state, outcomes))
-            counts.extend(outcomes.values())
-    # per choice: outcomes by target state, those never observed dropped
-    listed = np.asarray(choice_size, dtype=np.int64)
+    """The MDP of region pairs; the road map must have passed ``validate_road_map``.
+
+    Built from the columns of :attr:`RoadMap.trial_table`: every state's row of trials is
+    found by its pair, its choices put in its region's order of controllers, and every
+    outcome's next region turned into the state (current region, next region).
+    """
+    states = road_map.state_index
+    table = road_map.trial_table
+    n = len(states)
+    region = states.numbers(table.names)
+    row_state = states.find(region[table.previous], region[table.current])
+    choice_row = np.repeat(np.arange(table.n_states), np.diff(table.choice_start))
+    choice_state = row_state[choice_row]
+    ranks, _ = road_map.controller_ranks(table.controllers)
+    rank = ranks[states.current[choice_state], table.choice_controller]
+    order = np.lexsort((rank, choice_state))  # the MDP's choices, as choices of the table
+    choice_state = choice_state[order]
+    controller = table.choice_controller[order]
+    first = np.full(len(table.controllers), len(controller), dtype=np.int64)
+    np.minimum.at(first, controller, np.arange(len(controller)))
+    met = np.flatnonzero(first < len(controller))
+    by_appearance = met[np.argsort(first[met])]
+    action_of = np.zeros(len(table.controllers), dtype=np.int32)
+    action_of[by_appearance] = np.arange(len(by_appearance), dtype=np.int32)
+    choices_per_state = np.bincount(choice_state, minlength=n)
+    listed = np.diff(table.outcome_start)[order]
+    outcomes = concatenated_ranges(table.outcome_start[:-1][order], table.outcome_start[1:][order])
     choice_of = np.repeat(np.arange(len(listed)), listed)
-    target = np.asarray(targets, dtype=np.int64)
+    target = states.find(
+        states.current[choice_state][choice_of], region[table.outcome_region[outcomes]]
+    )
+    counts = table.outcome_count[outcomes]
+    # per choice: outcomes by target state, those never observed dropped
     order = np.lexsort((target, choice_of))
-    observed = np.asarray(counts, dtype=np.int64)[order]
+    observed = counts[order]
     seen = observed > 0
     numerator, target = observed[seen], target[order][seen]
     size = np.bincount(choice_of[order][seen], minlength=len(listed))
@@ -97,14 +100,14 @@ def road_map_mdp(road_map: RoadMap) -> MDP:
     np.cumsum(choices_per_state, out=choice_start[1:])
     mdp = MDP(
         choice_start=choice_start,
-        choice_action=np.asarray(choice_action, dtype=np.int32),
-        actions=tuple(action_index),
+        choice_action=action_of[controller],
+        actions=tuple(table.controllers[k] for k in by_appearance),
         transition_start=transition_start,
         transition_target=target,
         transition_probability=probability,
-        initial_state=state_of[road_map.start[0]][road_map.start[1]],
-        labels=_labels(road_map, pairs),
-        state_names=[pair_name(pair) for pair in pairs],
+        initial_state=int(states.find(*states.numbers(road_map.start).reshape(2, 1))[0]),
+        labels=_labels(road_map, states.current),
+        state_names=_state_names(road_map, states),
         variables=(Variable(STATE_VARIABLE, 0, n - 1),),
         state_values=np.arange(n, dtype=np.int64).reshape(n, 1),
         exact=ExactProbabilities(numerator // divisor, denominator // divisor),
@@ -113,19 +116,26 @@ def road_map_mdp(road_map: RoadMap) -> MDP:
     return mdp
 
 
-def _labels(road_map: RoadMap, pairs: list[Pair]) -> dict[str, np.ndarray]:
-    region_index = {name: k for k, name in enumerate(road_map.regions)}
-    second = np.fromiter(
-        (region_index[pair[1]] for pair in pairs), dtype=np.int64, count=len(pairs)
-    )
-    labels: dict[str, np.ndarray] = {}
-    for prop in road_map.properties():
-        having = np.zeros(len(region_index), dtype=bool)
-        for name, region in road_map.regions.items():
-            if prop in region.properties:
-                having[region_index[name]] = True
-        labels[label_name(prop)] = having[second]
-    return labels
+def _state_names(road_map: RoadMap, states: StateIndex) -> list[str]:
+    """The paper's names of the states (``R1-I2``), in their order."""
+    names = list(road_map.regions)
+    previous, current = states.previous.tolist(), states.current.tolist()
+    return [f"{names[a]}-{names[b]}" for a, b in zip(previous, current, strict=True)]
+
+
+def _labels(road_map: RoadMap, current: np.ndarray) -> dict[str, np.ndarray]:
+    """Per property, the states whose current region (number ``current``) has it."""
+    properties = road_map.properties()
+    column = {prop: k for k, prop in enumerate(properties)}
+    having = np.zeros((len(properties), len(road_map.regions)), dtype=bool)
+    marks = [
+        (column[prop], k)
+        for k, region in enumerate(road_map.regions.values())
+        for prop in region.properties
+    ]
+    if marks:
+        having[tuple(np.asarray(marks).T)] = True
+    return {label_name(prop): having[column[prop]][current] for prop in properties}
 
 
 def generic_mdp(model: GenericModel) -> MDP:

@@ -17,9 +17,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from ridegen import __version__
+from ridegen.arrays import concatenated_ranges
 from ridegen.check.checker import PropertyResult
 from ridegen.check.filters import FilterResult, states_phrase
-from ridegen.check.graph import backward_reachable, concatenated_ranges
+from ridegen.check.graph import backward_reachable
 from ridegen.check.product import automaton_variable
 from ridegen.files import comment_text
 from ridegen.mdp import MDP

@@ -31,8 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from ridegen.arrays import first_in_groups
-from ridegen.check.graph import concatenated_ranges
+from ridegen.arrays import concatenated_ranges, first_in_groups
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import MaybeSystem, attractor, end_components, maybe_system
 from ridegen.check.reach import until

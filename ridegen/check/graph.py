@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
-from ridegen.arrays import unique, unique_counts
+from ridegen.arrays import concatenated_ranges, unique, unique_counts
 from ridegen.mdp import MDP
 
 
@@ -330,18 +330,3 @@ def distinct(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     positions = np.arange(len(values))
     scratch[values] = positions
     return values[scratch[values] == positions]
-
-
-def concatenated_ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-    """``np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])``, vectorised."""
-    lengths = stops - starts
-    total = int(lengths.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    nonempty = lengths > 0
-    starts, lengths = starts[nonempty], lengths[nonempty]
-    offsets = np.cumsum(lengths) - lengths
-    steps = np.ones(total, dtype=np.int64)
-    steps[0] = starts[0]
-    steps[offsets[1:]] = starts[1:] - (starts[:-1] + lengths[:-1] - 1)
-    return np.cumsum(steps)

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
-from ridegen.check.graph import concatenated_ranges
+from ridegen.arrays import concatenated_ranges
 from ridegen.check.iterate import Precision
 from ridegen.check.lp import LP_TOLERANCE
 from ridegen.check.policy import (

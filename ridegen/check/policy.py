@@ -28,8 +28,14 @@ from scipy.sparse.csgraph import (
     reverse_cuthill_mckee,
 )
 
-from ridegen.arrays import GroupReduction, first_in_groups, unique, unique_counts
-from ridegen.check.graph import check_sets, concatenated_ranges, kept_indptr, prob0a, prob1a
+from ridegen.arrays import (
+    GroupReduction,
+    concatenated_ranges,
+    first_in_groups,
+    unique,
+    unique_counts,
+)
+from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
 from ridegen.mdp import MDP
 

@@ -22,8 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ridegen.arrays import first_in_groups
-from ridegen.check.graph import concatenated_ranges
+from ridegen.arrays import concatenated_ranges, first_in_groups
 from ridegen.check.policy import attractor, end_components, maybe_system
 from ridegen.check.total import internal_choices
 from ridegen.errors import RidegenError

@@ -24,8 +24,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ridegen.arrays import first_in_groups
-from ridegen.check.graph import backward_reachable, concatenated_ranges
+from ridegen.arrays import concatenated_ranges, first_in_groups
+from ridegen.check.graph import backward_reachable
 from ridegen.check.policy import MaybeSystem, attractor, end_components, maybe_system
 from ridegen.check.rewards import RewardResult, choice_rewards, reachability_reward
 from ridegen.mdp import MDP, ExactProbabilities
