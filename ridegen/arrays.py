@@ -98,3 +98,10 @@ def concatenated_ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
     steps[0] = starts[0]
     steps[offsets[1:]] = starts[1:] - (starts[:-1] + lengths[:-1] - 1)
     return np.cumsum(steps)
+
+
+def group_starts(sizes: np.ndarray | list[int]) -> np.ndarray:
+    """Where each of consecutive groups of these sizes starts, and the end: ``[0, cumsum]``."""
+    starts = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    return starts

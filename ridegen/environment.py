@@ -1184,10 +1184,10 @@ def check_trials(road_map: RoadMap) -> None:
     """
     table = road_map.trial_table
     states = road_map.state_index
-    for row in _suspect_states(road_map, table, states):
+    region = states.numbers(table.names)
+    for row in _suspect_states(road_map, table, states, region):
         pair = table.pair(row)
         _check_state(road_map, pair, road_map.trials[pair])
-    region = states.numbers(table.names)
     found = states.find(region[table.previous], region[table.current])
     counted = np.zeros(len(states), dtype=bool)
     counted[found[found >= 0]] = True
@@ -1205,10 +1205,11 @@ def check_trials(road_map: RoadMap) -> None:
         )
 
 
-def _suspect_states(road_map: RoadMap, table: TrialTable, states: StateIndex) -> np.ndarray:
+def _suspect_states(
+    road_map: RoadMap, table: TrialTable, states: StateIndex, region: np.ndarray
+) -> np.ndarray:
     """The rows of ``table`` that :func:`_check_state` might refuse (at least all that it
-    does), in file order."""
-    region = states.numbers(table.names)
+    does), in file order; ``region`` numbers the table's names among the regions."""
     previous, current = region[table.previous], region[table.current]
     suspect = states.find(previous, current) < 0
     current = np.maximum(current, 0)

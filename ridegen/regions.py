@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ridegen.arrays import concatenated_ranges
+from ridegen.arrays import concatenated_ranges, group_starts
 from ridegen.environment import (
     Environment,
     GenericModel,
@@ -90,14 +90,12 @@ def road_map_mdp(road_map: RoadMap) -> MDP:
     seen = observed > 0
     numerator, target = observed[seen], target[order][seen]
     size = np.bincount(choice_of[order][seen], minlength=len(listed))
-    transition_start = np.zeros(len(size) + 1, dtype=np.int64)
-    np.cumsum(size, out=transition_start[1:])
+    transition_start = group_starts(size)
     totals = np.add.reduceat(numerator, transition_start[:-1])
     denominator = np.repeat(totals, size)
     probability = numerator / denominator
     divisor = np.gcd(numerator, denominator)
-    choice_start = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(choices_per_state, out=choice_start[1:])
+    choice_start = group_starts(choices_per_state)
     mdp = MDP(
         choice_start=choice_start,
         choice_action=action_of[controller],

@@ -31,7 +31,7 @@ from itertools import chain, compress
 
 import numpy as np
 
-from ridegen.arrays import unique
+from ridegen.arrays import group_starts, unique
 
 Pair = tuple[str, str]
 Counts = Mapping[Pair, Mapping[str, Mapping[str, int]]]
@@ -98,10 +98,10 @@ class TrialTable(Mapping[Pair, dict[str, dict[str, int]]]):
             names=tuple(names),
             previous=np.asarray(previous, dtype=np.int32),
             current=np.asarray(current, dtype=np.int32),
-            choice_start=_starts(choices),
+            choice_start=group_starts(choices),
             controllers=tuple(controllers),
             choice_controller=np.asarray(choice_controller, dtype=np.int32),
-            outcome_start=_starts(sizes),
+            outcome_start=group_starts(sizes),
             outcome_region=np.asarray(regions, dtype=np.int32),
             outcome_count=np.asarray(numbers, dtype=np.int64),
         )
@@ -133,12 +133,6 @@ class TrialTable(Mapping[Pair, dict[str, dict[str, int]]]):
 
     def __len__(self) -> int:
         return self.n_states
-
-
-def _starts(sizes: list[int] | np.ndarray) -> np.ndarray:
-    starts = np.zeros(len(sizes) + 1, dtype=np.int64)
-    np.cumsum(sizes, out=starts[1:])
-    return starts
 
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
@@ -209,12 +203,12 @@ def scan_trials(text: str) -> ScannedTrials | None:
         names=columns[0],
         previous=columns[1],
         current=columns[2],
-        choice_start=_starts(choices),
+        choice_start=group_starts(choices),
         controllers=tuple(controllers),
         choice_controller=np.fromiter(
             map(controllers.__getitem__, controller), np.int32, len(controller)
         ),
-        outcome_start=_starts(sizes),
+        outcome_start=group_starts(sizes),
         outcome_region=columns[3],
         outcome_count=count if count is not None else np.zeros(0, dtype=np.int64),
     )
