@@ -35,7 +35,14 @@ from ridegen.arrays import unique
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.numbers import abridged, outside_doubles, unreadable
-from ridegen.scan import Counts, RegionLine, ScannedTrials, TrialTable, scan_trials
+from ridegen.scan import (
+    Counts,
+    RegionLine,
+    ScannedTrials,
+    TrialTable,
+    locate_written,
+    scan_trials,
+)
 
 IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -233,7 +240,12 @@ class RoadMap:
         """
         if self.source is None:
             return RidegenError(message, hint=hint)
-        node = _locate(self.source, key) if key is not None else None
+        if key is None:
+            return self.source.error(message, hint=hint)
+        written = locate_written(self.source.text, key)
+        if written is not None:
+            return self.source.error(message, *written, hint)
+        node = _locate(self.source, key)
         if node is None:
             return self.source.error(message, hint=hint)
         return self.source.error(message, node.line, node.column, hint)

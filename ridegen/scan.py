@@ -309,3 +309,48 @@ def scan_regions(text: str) -> ScannedRegions | None:
 def _names(items: str) -> list[str]:
     """The names of a flow list's inside (``R1, R3 ,R6``)."""
     return [item.strip() for item in items.split(",")] if items.strip() else []
+
+
+_WRITTEN_KEYS = frozenset({"state", "choice", "outcome", "count"})
+_OTHER_BREAKS = ("\r", "\x85", "\u2028", "\u2029")
+
+
+def locate_written(text: str, key: tuple[str | int, ...]) -> tuple[int, int] | None:
+    """Where (line, column) the trials part that ``key`` names starts in a text whose trials
+    :func:`scan_trials` reads, or None: the YAML path composes the file to find other parts
+    (a 10^6-state file: a minute, for one error message)."""
+    what, *parts = key
+    if what not in _WRITTEN_KEYS or len(parts) < 2 or scan_key(text) is None:
+        return None
+    if any(mark in text for mark in _OTHER_BREAKS):
+        return None  # YAML counts these as line breaks too
+    names = [re.escape(str(part)) for part in parts]
+    states = list(re.finditer(rf"^[ ]{{2}}({names[0]})-{names[1]}:", text, re.M))
+    if len(states) != 1:
+        return None
+    at, end = states[0].start(1), len(text)
+    if what != "state":
+        following = re.compile(r"^[ ]{2}\S", re.M).search(text, states[0].end())
+        end = following.start() if following is not None else end
+        choice = re.compile(rf"^[ ]{{4}}({names[2]}):[ ]\{{([^}}\n]*)\}}", re.M).search(
+            text, states[0].end(), end
+        )
+        if choice is None:
+            return None
+        at = choice.start(1)
+        if what in ("outcome", "count"):
+            outcome = re.compile(rf"(?:^|,)[ ]*({names[3]}):[ ]+([0-9]+)").search(choice.group(2))
+            if outcome is None:
+                return None
+            at = choice.start(2) + outcome.start(1 if what == "outcome" else 2)
+    line_start = text.rfind("\n", 0, at) + 1
+    return text.count("\n", 0, at) + 1, at - line_start + 1
+
+
+def scan_key(text: str) -> int | None:
+    """Where the one ``trials:`` line of the text starts, if there is exactly one and it is
+    the last top-level line."""
+    keys = list(_TRIALS_KEY.finditer(text))
+    if len(keys) != 1 or not text.endswith("\n") or _TOP_LEVEL.search(text, keys[0].end()):
+        return None
+    return keys[0].start()

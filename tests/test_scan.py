@@ -10,9 +10,15 @@ from conftest import MODELS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ridegen.environment import _parse_with, format_road_map, parse_environment, written_regions
+from ridegen.environment import (
+    _locate,
+    _parse_with,
+    format_road_map,
+    parse_environment,
+    written_regions,
+)
 from ridegen.errors import RidegenError, SourceText
-from ridegen.scan import scan_trials
+from ridegen.scan import locate_written, scan_trials
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 
 RIDE = (MODELS / "ride.yaml").read_text()
@@ -187,3 +193,50 @@ def mutated(rng: random.Random, edits: int, first: str, last: str | None = None)
             line_end = text.find("\n", at) + 1 or len(text)
             text = text[:line_end] + text[line_start:line_end] + text[line_end:]
     return text
+
+
+def test_errors_in_the_written_form_are_located_without_yaml() -> None:
+    """Every state, choice, outcome and count of RIDE: the text search finds the place the
+    node tree gives (a 10^6-state file: a second instead of a minute)."""
+    source = SourceText(RIDE, "ride.yaml")
+    road_map = parse_environment(source)
+    keys = []
+    for pair, controllers in road_map.trials.items():
+        keys.append(("state", *pair))
+        for controller, counts in controllers.items():
+            keys.append(("choice", *pair, controller))
+            for outcome in counts:
+                keys += [
+                    ("outcome", *pair, controller, outcome),
+                    ("count", *pair, controller, outcome),
+                ]
+    assert len(keys) > 300
+    for key in keys:
+        node = _locate(source, key)
+        assert node is not None
+        assert locate_written(RIDE, key) == (node.line, node.column), key
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        RIDE.replace("# from scripts", "# from\r scripts"),  # another line break for YAML
+        RIDE.replace("trials:\n", "trials:\n  R1-I2: {}\n", 1),  # a state twice
+        RIDE + "trials: {}\n",  # trials twice
+    ],
+)
+def test_texts_out_of_the_written_form_are_not_located_by_search(text: str) -> None:
+    assert locate_written(text, ("state", "R1", "I2")) is None
+
+
+def test_a_count_out_of_range_in_a_big_file_is_located_by_search() -> None:
+    text = RIDE.replace("{R3: 425, R6: 39, R4: 36}", "{R3: 425, R6: 10000000000000000, R4: 36}")
+    message = through_default(text)
+    assert isinstance(message, str)
+    assert message == through_yaml(text)
+    line, column = next(
+        (k, row.index("10000000000000000") + 1)
+        for k, row in enumerate(text.splitlines(), 1)
+        if "10000000000000000" in row
+    )
+    assert message.startswith(f"env.yaml:{line}:{column}: error: the count of R6 for GoRight")
