@@ -311,7 +311,8 @@ def _names(items: str) -> list[str]:
     return [item.strip() for item in items.split(",")] if items.strip() else []
 
 
-_WRITTEN_KEYS = frozenset({"state", "choice", "outcome", "count"})
+_KEY_PARTS = {"state": 2, "choice": 3, "outcome": 4, "count": 4}
+"""The parts after the kind of the keys :func:`locate_written` finds: pair, controller, outcome."""
 _OTHER_BREAKS = ("\r", "\x85", "\u2028", "\u2029")
 
 
@@ -320,7 +321,7 @@ def locate_written(text: str, key: tuple[str | int, ...]) -> tuple[int, int] | N
     :func:`scan_trials` reads, or None: the YAML path composes the file to find other parts
     (a 10^6-state file: a minute, for one error message)."""
     what, *parts = key
-    if what not in _WRITTEN_KEYS or len(parts) < 2 or scan_key(text) is None:
+    if len(parts) != _KEY_PARTS.get(str(what)) or trials_line(text) is None:
         return None
     if any(mark in text for mark in _OTHER_BREAKS):
         return None  # YAML counts these as line breaks too
@@ -347,7 +348,7 @@ def locate_written(text: str, key: tuple[str | int, ...]) -> tuple[int, int] | N
     return text.count("\n", 0, at) + 1, at - line_start + 1
 
 
-def scan_key(text: str) -> int | None:
+def trials_line(text: str) -> int | None:
     """Where the one ``trials:`` line of the text starts, if there is exactly one and it is
     the last top-level line."""
     keys = list(_TRIALS_KEY.finditer(text))

@@ -240,3 +240,10 @@ def test_a_count_out_of_range_in_a_big_file_is_located_by_search() -> None:
         if "10000000000000000" in row
     )
     assert message.startswith(f"env.yaml:{line}:{column}: error: the count of R6 for GoRight")
+
+
+@pytest.mark.parametrize(
+    "key", [("choice", "R1", "I2"), ("count", "R1", "I2", "GoRight"), ("region", "R1"), ("start",)]
+)
+def test_keys_the_search_does_not_know_are_left_to_the_node_tree(key: tuple[str, ...]) -> None:
+    assert locate_written(RIDE, key) is None
