@@ -1207,7 +1207,7 @@ def check_trials(road_map: RoadMap) -> None:
         missing = np.flatnonzero(~counted)
         regions = list(road_map.regions)
         names = _listing(
-            (f"{regions[states.previous[k]]}-{regions[states.current[k]]}" for k in missing),
+            (pair_name((regions[states.previous[k]], regions[states.current[k]])) for k in missing),
             limit=5,
         )
         raise road_map.error(

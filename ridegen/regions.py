@@ -115,7 +115,8 @@ def road_map_mdp(road_map: RoadMap) -> MDP:
 
 
 def _state_names(road_map: RoadMap, states: StateIndex) -> list[str]:
-    """The paper's names of the states (``R1-I2``), in their order."""
+    """The paper's names of the states (``R1-I2``), in their order: the form of
+    :func:`~ridegen.environment.pair_name`, written out (a call a name: 0.3 s at 10^6 states)."""
     names = list(road_map.regions)
     previous, current = states.previous.tolist(), states.current.tolist()
     return [f"{names[a]}-{names[b]}" for a, b in zip(previous, current, strict=True)]

@@ -166,10 +166,10 @@ def scan_trials(text: str) -> ScannedTrials | None:
     read first (:func:`scan_regions`), so that each name of the trials is looked up once,
     among them.
     """
-    keys = list(_TRIALS_KEY.finditer(text))
-    if len(keys) != 1 or not text.endswith("\n"):
+    key = _trials_key(text)
+    if key is None:
         return None
-    start, position = keys[0].start(), keys[0].end()
+    start, position = key.start(), key.end()
     regions = scan_regions(text[:start])
     lines = _LINE.findall(text, position)
     if not lines or len(lines) != text.count("\n", position):
@@ -321,12 +321,12 @@ def locate_written(text: str, key: tuple[str | int, ...]) -> tuple[int, int] | N
     :func:`scan_trials` reads, or None: the YAML path composes the file to find other parts
     (a 10^6-state file: a minute, for one error message)."""
     what, *parts = key
-    if len(parts) != _KEY_PARTS.get(str(what)) or trials_line(text) is None:
-        return None
-    if any(mark in text for mark in _OTHER_BREAKS):
-        return None  # YAML counts these as line breaks too
+    trials = trials_line(text) if len(parts) == _KEY_PARTS.get(str(what)) else None
+    if trials is None or any(mark in text for mark in _OTHER_BREAKS):
+        return None  # YAML counts the other breaks as line breaks too
     names = [re.escape(str(part)) for part in parts]
-    states = list(re.finditer(rf"^[ ]{{2}}({names[0]})-{names[1]}:", text, re.M))
+    state = re.compile(rf"^[ ]{{2}}({names[0]})-{names[1]}:", re.M)
+    states = list(state.finditer(text, trials))
     if len(states) != 1:
         return None
     at, end = states[0].start(1), len(text)
@@ -351,7 +351,24 @@ def locate_written(text: str, key: tuple[str | int, ...]) -> tuple[int, int] | N
 def trials_line(text: str) -> int | None:
     """Where the one ``trials:`` line of the text starts, if there is exactly one and it is
     the last top-level line."""
-    keys = list(_TRIALS_KEY.finditer(text))
-    if len(keys) != 1 or not text.endswith("\n") or _TOP_LEVEL.search(text, keys[0].end()):
+    key = _trials_key(text)
+    if key is None or _TOP_LEVEL.search(text, key.end()):
         return None
-    return keys[0].start()
+    return key.start()
+
+
+def _trials_key(text: str) -> re.Match[str] | None:
+    """The text's one ``trials:`` line, if it has exactly one and ends with a line break.
+
+    Candidates are found with ``str.find``: a regular expression's search for a line start
+    takes 2 s over a 10^6-state file.
+    """
+    if not text.endswith("\n"):
+        return None
+    starts = [0] if text.startswith("trials:") else []
+    at = text.find("\ntrials:")
+    while at >= 0:
+        starts.append(at + 1)
+        at = text.find("\ntrials:", at + 1)
+    keys = [key for at in starts if (key := _TRIALS_KEY.match(text, at)) is not None]
+    return keys[0] if len(keys) == 1 else None

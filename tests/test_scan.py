@@ -18,7 +18,7 @@ from ridegen.environment import (
     written_regions,
 )
 from ridegen.errors import RidegenError, SourceText
-from ridegen.scan import locate_written, scan_trials
+from ridegen.scan import _TRIALS_KEY, _trials_key, locate_written, scan_trials
 from ridegen.synthetic import grid_road_map, synthetic_road_map
 
 RIDE = (MODELS / "ride.yaml").read_text()
@@ -102,6 +102,30 @@ def test_trials_not_last_or_without_final_newline_decline() -> None:
     assert scan_trials(head.replace("start:", "trials:\n" + trials + "start:")) is None
     assert scan_trials(RIDE.rstrip("\n")) is None
     assert scan_trials(RIDE + "trials:\n") is None
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        RIDE,
+        RIDE.replace("trials:\n", "trials:   # counted in 2014\n"),
+        RIDE.replace("trials:\n", "trials: {}\n"),  # a value: no trials line
+        RIDE.replace("trials:\n", "trials:\n\ntrials:\n"),
+        RIDE.replace("start:", "  trials:\nstart:"),  # not at the margin
+        RIDE.replace("start:", "trials_2:\nstart:"),
+        "trials:\n" + RIDE.split("trials:\n")[1],  # at the text's start
+        "trials:\n",
+        "\ntrials:\n",
+        "trials:",
+        "",
+    ],
+)
+def test_the_trials_line_is_the_one_its_expression_finds(text: str) -> None:
+    keys = list(_TRIALS_KEY.finditer(text))
+    expected = keys[0].span() if len(keys) == 1 and text.endswith("\n") else None
+    key = _trials_key(text)
+    assert (key.span() if key is not None else None) == expected
+    assert through_default(text) == through_yaml(text)
 
 
 REGION_EDITS = [
