@@ -318,7 +318,19 @@ def load_environment(path: str) -> Environment:
 
 def parse_environment(source: SourceText) -> Environment:
     with _collector_paused():
-        return _parse(source)
+        return _parse(_with_line_feeds(source))
+
+
+def _with_line_feeds(source: SourceText) -> SourceText:
+    """The text with its CR LF line breaks as LF (a file saved on Windows).
+
+    YAML reads CR LF as one line break and normalises it in every value, so the text means the
+    same and each error keeps its line and column; the written form's scanner knows LF alone
+    (a 10^6-state file in CR LF went whole through YAML: a minute and 7 GB).
+    """
+    if "\r\n" not in source.text:
+        return source
+    return SourceText(source.text.replace("\r\n", "\n"), source.name)
 
 
 @contextlib.contextmanager

@@ -10,6 +10,7 @@ from conftest import MODELS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ridegen import environment
 from ridegen.environment import (
     _locate,
     _parse_with,
@@ -197,6 +198,33 @@ def test_mutated_trials_get_the_yaml_paths_answer(rng: random.Random, edits: int
 def test_mutated_regions_get_the_yaml_paths_answer(rng: random.Random, edits: int) -> None:
     text = mutated(rng, edits, "regions:", "trials:")
     assert through_default(text) == through_yaml(text)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.randoms(use_true_random=False), st.integers(0, 2), st.sampled_from(["trials:", "regions:"])
+)
+def test_files_with_cr_lf_line_breaks_read_as_yaml_reads_them(
+    rng: random.Random, edits: int, first: str
+) -> None:
+    """A file saved on Windows: the same environment, or the YAML path's very error message
+    (line, column and excerpt), as YAML reading the CR LF text itself."""
+    text = mutated(rng, edits, first).replace("\n", "\r\n")
+    assert through_default(text) == through_yaml(text)
+
+
+def test_a_file_with_cr_lf_line_breaks_takes_the_fast_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    scanned: list[bool] = []
+
+    def recording(text: str) -> object:
+        result = scan_trials(text)
+        scanned.append(result is not None and result.regions is not None)
+        return result
+
+    monkeypatch.setattr(environment, "scan_trials", recording)
+    crlf = through_default(RIDE.replace("\n", "\r\n"))
+    assert scanned == [True]
+    assert crlf == through_default(RIDE) and crlf == through_yaml(RIDE)
 
 
 def mutated(rng: random.Random, edits: int, first: str, last: str | None = None) -> str:
