@@ -69,6 +69,13 @@ class ExactProbabilities:
         )
 
 
+NOT_RATIONAL = "some probability is not a rational number"
+BEYOND_INT64 = (
+    "exact ones would need integers beyond 64 bits, which ridegen's builder does not hold"
+)
+"""Why a built model's probabilities are floating-point (:attr:`MDP.floating`)."""
+
+
 @dataclass(eq=False)
 class MDP:
     """A finite MDP with one initial state, in sparse form (see the module docstring)."""
@@ -86,6 +93,8 @@ class MDP:
     state_values: np.ndarray | None = None
     exact: ExactProbabilities | None = None
     deadlocks: np.ndarray | None = None
+    floating: str | None = None
+    """Why the probabilities are floating-point where the builder knows (see ``exact``)."""
 
     # sizes -----------------------------------------------------------------------------
 

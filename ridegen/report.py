@@ -480,9 +480,10 @@ def _quantity(result: PropertyResult) -> str:
 def model_summary(model: Model, name: str) -> str:
     mdp = model.mdp
     exact = "exact" if mdp.exact is not None else "floating-point"
+    why = f" ({mdp.floating})" if mdp.exact is None and mdp.floating else ""
     return (
         f"Model {name}: {mdp.n_states} states (1 initial), {mdp.n_choices} choices, "
-        f"{mdp.n_transitions} transitions, {exact} probabilities"
+        f"{mdp.n_transitions} transitions, {exact} probabilities{why}"
     )
 
 

@@ -673,6 +673,57 @@ def test_why_an_exact_model_got_floating_results_is_noted(
     assert "floating-point probabilities" in out and "floating point only" not in out
 
 
+SYNCHRONISED_DECIMALS = """mdp
+module a
+  x : [0..1] init 0;
+  [go] x=0 -> 0.0000001:(x'=1) + 0.9999999:(x'=0);
+endmodule
+module b
+  y : [0..1] init 0;
+  [go] y=0 -> 0.0000001:(y'=1) + 0.9999999:(y'=0);
+endmodule
+module c
+  z : [0..1] init 0;
+  [go] z=0 -> 0.000001:(z'=1) + 0.999999:(z'=0);
+  [done] z=1 -> true;
+endmodule
+label "goal" = x=1 & y=1 & z=1;
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "reason", "storm"),
+    [
+        # 1e-7 * 1e-7 * 1e-6: a denominator of 10^20, beyond int64
+        (SYNCHRONISED_DECIMALS, "exact ones would need integers beyond 64 bits", True),
+        (
+            SYNCHRONISED_DECIMALS.replace("0.000001:", "log(4,2)/2000000:"),
+            "some probability is not a rational number",
+            False,
+        ),
+    ],
+)
+def test_why_a_model_has_floating_point_probabilities_is_said(
+    tmp_path: Path, text: str, reason: str, storm: bool
+) -> None:
+    """The summary and --exact's refusal say why (decimals are exact, so "this model has
+    none" would mislead), and point to Storm's exact engine where its integers would do."""
+    model = tmp_path / "m.nm"
+    model.write_text(text)
+    prop = 'Pmax=? [ F "goal" ]'
+    code, out, err = run("check", str(model), "--prop", prop, "--policy", "none")
+    assert code == 0, out + err
+    assert f"floating-point probabilities ({reason}" in out
+    code, out, err = run("check", str(model), "--prop", prop, "--exact")
+    assert code == 2 and "internal error" not in err
+    assert f"this model's are floating-point: {reason}" in out + err
+    assert ("storm --exact" in out + err) == storm
+    if storm:  # the decimals are exact: three synchronised modules fit in int64 with 1e-6 each
+        model.write_text(text.replace("0.0000001:", "0.000001:").replace("0.9999999", "0.999999"))
+        code, out, err = run("check", str(model), "--prop", prop, "--policy", "none")
+        assert code == 0 and "exact probabilities" in out, out + err
+
+
 def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> None:
     """1 - 1e-17 is 1 as a double: the state that leaves with probability 1e-17 becomes
     absorbing, the chain singular. The property gets a message saying so (exit 2), not an

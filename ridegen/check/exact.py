@@ -46,7 +46,7 @@ from scipy.sparse.linalg import splu
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import LU_OPTIONS, MaybeSystem
 from ridegen.errors import RidegenError
-from ridegen.mdp import MDP
+from ridegen.mdp import BEYOND_INT64, MDP
 
 AUTO_EXACT_STATES = 20_000
 """exact=None tries exact values only up to this many maybe states (beyond, the integer rows
@@ -211,6 +211,17 @@ def all_values(solution: ExactSolution, system: MaybeSystem, outside: list) -> l
 def require_exact_probabilities(mdp: MDP) -> None:
     """exact=True on a model with floating-point probabilities is the user's error."""
     if mdp.exact is None:
+        if mdp.floating is not None:
+            raise RidegenError(
+                f"exact values need exact transition probabilities, and this model's are "
+                f"floating-point: {mdp.floating}",
+                hint="drop --exact to compute in floating point"
+                + (
+                    ", or try Storm's exact engine (storm --exact), whose integers are unbounded"
+                    if mdp.floating == BEYOND_INT64
+                    else ""
+                ),
+            )
         raise RidegenError(
             "exact values need exact transition probabilities, and this model has none",
             hint="probabilities given as decimals, fractions or trial counts are exact; "

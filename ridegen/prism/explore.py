@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
 from ridegen.arrays import unique
 from ridegen.errors import RidegenError, SourceText
-from ridegen.mdp import MDP, ExactProbabilities, Variable
+from ridegen.mdp import BEYOND_INT64, MDP, NOT_RATIONAL, ExactProbabilities, Variable
 from ridegen.prism import ast
 from ridegen.prism import expressions as ex
 from ridegen.prism.ast import Expr, LocatedError, Value
@@ -85,6 +85,14 @@ RewardItems = dict[str, list[tuple[str | None, ex.Vectorized, ex.Vectorized, ast
 
 
 # commands prepared for exploration ----------------------------------------------------------------
+
+
+def floating_reason(inexact: set[str]) -> str | None:
+    """Why a model's probabilities are floating-point (:attr:`MDP.floating`)."""
+    for reason in (NOT_RATIONAL, BEYOND_INT64):
+        if reason in inexact:
+            return reason
+    return None
 
 
 @dataclass
@@ -756,6 +764,9 @@ class _Explorer:
         self.warnings = warnings
         self.negative_rewards: dict[str, LocatedError] = {}
         self.exact = True
+        self.inexact: set[str] = set()
+        """Why the probabilities are floats where they are (:data:`NOT_RATIONAL`,
+        :data:`BEYOND_INT64`), for the messages that say so."""
         self.layout = Layout(program.variables)
         self._bools = [v.is_bool for v in program.variables]
         self._distributions: dict[int, tuple[_Message | None, list[Value]]] = {}
@@ -860,7 +871,7 @@ class _Explorer:
         unexpanded[keyset.all()] = False
         unexpanded[frontier] = True
         todo = np.flatnonzero(unexpanded)
-        warnings, exact = len(self.warnings), self.exact
+        warnings, exact, inexact = len(self.warnings), self.exact, set(self.inexact)
         pieces: list[_Chunk] = []
         failed = False
         try:
@@ -874,7 +885,7 @@ class _Explorer:
             failed = True
         if failed or len(self.warnings) != warnings or self.exact != exact:
             del self.warnings[warnings:]
-            self.exact = exact
+            self.exact, self.inexact = exact, inexact
             return None
         # The graph of the expanded branches, and a node (product) leading to the frontier;
         # int32 indices where they fit, as scipy would make them.
@@ -930,7 +941,7 @@ class _Explorer:
         frontier_at = window.offsets(frontier)
         known[frontier_at] = False
         keys = keys[~known]  # the frontier and the states not discovered yet
-        warnings, exact = len(self.warnings), self.exact
+        warnings, exact, inexact = len(self.warnings), self.exact, set(self.inexact)
         pieces: list[_Chunk] = []
         failed = False
         try:
@@ -940,7 +951,7 @@ class _Explorer:
             failed = True
         if failed or len(self.warnings) != warnings or self.exact != exact:
             del self.warnings[warnings:]
-            self.exact = exact
+            self.exact, self.inexact = exact, inexact
             window.discarded()
             return None
         sources = window.offsets(
@@ -1102,16 +1113,16 @@ class _Explorer:
                     assigned_rows.append(len(prob))
                     assigned_vars.append(index)
                 prob.append(float(p))
-                if self.exact and ex.is_exact(p):
+                if not ex.is_exact(p):
+                    self._drop_exact(NOT_RATIONAL)
+                elif self.exact:
                     exact.append(Fraction(p))
-                else:
-                    self.exact = False
                 const_delta.append(delta)
             upd_start.append(len(prob))
             bad.append(problem)
         fractions = fraction_arrays(exact) if self.exact else None
-        if fractions is None:
-            self.exact = False
+        if fractions is None and self.exact:
+            self._drop_exact(BEYOND_INT64)
         assigned = np.zeros((len(prob), len(self.variables)), dtype=bool)
         assigned[assigned_rows, assigned_vars] = True
         return _Table(
@@ -1267,10 +1278,10 @@ class _Explorer:
             prob = np.tile(np.array([float(p) for p in probabilities], dtype=np.float64), (n, 1))
             if self.exact:
                 arrays = None
-                if all(ex.is_exact(p) for p in probabilities):
-                    arrays = fraction_arrays([Fraction(p) for p in probabilities])
-                if arrays is None:
-                    self.exact = False
+                if not all(ex.is_exact(p) for p in probabilities):
+                    self._drop_exact(NOT_RATIONAL)
+                elif (arrays := fraction_arrays([Fraction(p) for p in probabilities])) is None:
+                    self._drop_exact(BEYOND_INT64)
                 else:
                     num, den = np.tile(arrays[0], (n, 1)), np.tile(arrays[1], (n, 1))
         else:
@@ -1374,13 +1385,13 @@ class _Explorer:
         if u.vector is None:
             value = u.constant
             if not ex.is_exact(value):
+                self.inexact.add(NOT_RATIONAL)
                 return None
             fraction = Fraction(value)
-            if (
-                fraction < 0
-                or fraction.denominator >= WORD_LIMIT
-                or fraction.numerator >= WORD_LIMIT
-            ):
+            if fraction < 0:
+                return None
+            if fraction.denominator >= WORD_LIMIT or fraction.numerator >= WORD_LIMIT:
+                self.inexact.add(BEYOND_INT64)
                 return None
             return (
                 np.full(n, fraction.numerator, dtype=np.int64),
@@ -1442,9 +1453,12 @@ class _Explorer:
             except LocatedError:
                 return None
             if not ex.is_exact(value):
+                self.inexact.add(NOT_RATIONAL)
                 return None
             fractions.append(Fraction(value))
         arrays = fraction_arrays(fractions)
+        if arrays is None:
+            self.inexact.add(BEYOND_INT64)
         if arrays is None or np.any(arrays[0] < 0):
             return None
         return arrays
@@ -1511,7 +1525,7 @@ class _Explorer:
                 scaled = [f / total_exact for f in fractions]
                 arrays = fraction_arrays(scaled)
                 if arrays is None:
-                    self.exact = False
+                    self._drop_exact(BEYOND_INT64)
                     return num, den, off
                 fixed_num[i], fixed_den[i] = arrays
         if np.any(bad_rows):
@@ -1547,6 +1561,10 @@ class _Explorer:
         return _Message(
             f"the probability {p!r} of update {u.number} in {self._where(c)} is negative", u.node
         )
+
+    def _drop_exact(self, reason: str) -> None:
+        self.exact = False
+        self.inexact.add(reason)
 
     def _range_message(self, var: StateVariable, value: int, a: ast.Assignment) -> _Message:
         return _Message(
@@ -1640,7 +1658,7 @@ class _Explorer:
         if self.exact and a.num is not None and b.num is not None:
             num, den, ok = multiply_exact(a.num[ia], a.den[ia], b.num[ib], b.den[ib])
             if not ok:
-                self.exact = False
+                self._drop_exact(BEYOND_INT64)
                 num = den = None
         bstart = np.zeros(pairs + 1, dtype=np.int64)
         np.cumsum(sizes, out=bstart[1:])
@@ -1663,6 +1681,8 @@ class _Explorer:
     ) -> tuple[MDP, Rewards]:
         n = len(keys)
         exact = self.exact and all(c.num is not None or len(c.prob) == 0 for c in chunks)
+        if self.exact and not exact:  # a sum of repeated targets' probabilities overflowed
+            self._drop_exact(BEYOND_INT64)
         index = _StateIndex(keys)
         chunks[:] = [c for c in chunks if len(c.keys)]
         # Each state's choices come from one batch, in one run in each of its chunks: the
@@ -1758,6 +1778,7 @@ class _Explorer:
             state_values=values.astype(dtype),
             exact=ExactProbabilities(num, den) if exact else None,
             deadlocks=dead.astype(np.int64),
+            floating=None if exact else floating_reason(self.inexact),
         )
         columns = self._columns(values)
         for name, expr in self.labels.items():
