@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import random
 import re
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import pydot
 import pytest
 from check_models import RARE_RUN, STAY_OR_GO
 from conftest import FREE_REGION, MODELS, PROJECT, REFERENCE, check_json, run
+from generators import random_reward_model, stiffen
 from references import QVBS, qvbs_reference, storm_values_by_valuation, valuation_key
 
 from ridegen.files import read_source
@@ -722,6 +724,32 @@ def test_why_a_model_has_floating_point_probabilities_is_said(
         model.write_text(text.replace("0.0000001:", "0.000001:").replace("0.9999999", "0.999999"))
         code, out, err = run("check", str(model), "--prop", prop, "--policy", "none")
         assert code == 0 and "exact probabilities" in out, out + err
+
+
+def test_stiff_models_beyond_int64_are_not_sent_to_the_exact_mode(tmp_path: Path) -> None:
+    """Where the exact mode cannot take a model (its exact numbers beyond the builder's
+    integers), a chain beyond what doubles can bound is not answered with "use the exact
+    mode" alone: the refusal names Storm's exact engine, the unbounded result both."""
+    model = tmp_path / "stiff.nm"
+    model.write_text(stiffen(random_reward_model(random.Random(9000 + 3472))))
+    prop = 'R{"r"}min=? [ F "goal" | "l0" ]'
+    code, out, err = run("check", str(model), "--prop", prop, "--policy", "none")
+    assert code == 2 and "internal error" not in err, out + err
+    assert "too ill-conditioned for doubles" in out
+    assert "hint: the exact mode cannot take this model" in out and "storm --exact" in out
+    # all three coins at once: 1e-20 a step, 10^20 expected steps
+    coins = "".join(
+        f"module {m}\n  {v} : [0..1] init 0;\n"
+        f"  [go] {v}=0 -> {p}:({v}'=1) + 1-{p}:({v}'=0);\n  [go] {v}=1 -> ({v}'=0);\nendmodule\n"
+        for m, v, p in (("a", "x", "0.0000001"), ("b", "y", "0.0000001"), ("c", "z", "0.000001"))
+    )
+    model.write_text(
+        "mdp\n" + coins + 'label "goal" = x=1 & y=1 & z=1;\nrewards "r"\n  true : 1;\nendrewards\n'
+    )
+    code, out, err = run("check", str(model), "--prop", 'Rmin=? [ F "goal" ]', "--policy", "none")
+    assert code == 0, out + err
+    assert "(exact ones would need integers beyond 64 bits" in out
+    assert "(error not bounded)" in out and "else storm --exact)" in out
 
 
 def test_a_chain_that_doubles_make_singular_is_a_clear_error(tmp_path: Path) -> None:

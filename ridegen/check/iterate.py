@@ -617,7 +617,8 @@ def optimality_precision(statement: str, error_bound: float, optimality: Optimal
     if not np.isfinite(error_bound):
         statement += (
             "; the values' own error is not bounded (their chain's expected steps are beyond "
-            "what doubles can bound): use the exact mode"
+            "what doubles can bound): use an exact mode (--exact, where the model line says "
+            "its probabilities are exact; else storm --exact)"
         )
         return Precision("policy", error_bound, statement)
     if np.isfinite(optimality.bound):

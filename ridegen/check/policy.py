@@ -37,7 +37,7 @@ from ridegen.arrays import (
 )
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
-from ridegen.mdp import MDP
+from ridegen.mdp import BEYOND_INT64, MDP
 
 DIRECT_SOLVE_STATES = 2000
 """Chains up to this size are solved by sparse LU outright (well under 0.1 s at any structure)."""
@@ -102,6 +102,18 @@ class SingularChain(RidegenError):
         self.reason = reason  # in a few words, for the report's note
         # the doubles lost a probability, so no floating method can bound the model's values
         self.rounded_away = rounded_away
+
+    def for_model(self, mdp: MDP) -> SingularChain:
+        """The error for ``mdp``: where its exact probabilities are beyond the builder's
+        integers, the exact mode cannot take it, whatever the generic hint says."""
+        if mdp.floating != BEYOND_INT64:
+            return self
+        error = SingularChain(self.message, self.reason, self.rounded_away)
+        error.hint = (
+            f"the exact mode cannot take this model: its probabilities are floating-point "
+            f"({BEYOND_INT64}); Storm's exact engine (storm --exact) may"
+        )
+        return error
 
     def after_exact(self, stats: dict) -> RidegenError:
         """The error once the default's exact attempt gave up too (its reason in ``stats``)."""

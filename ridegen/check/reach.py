@@ -175,7 +175,9 @@ def until(
                 unsolved = Precision("none", None, "no floating values: the chain is singular")
                 solution = Solution(np.zeros(system.n_states), rows, "exact", False, unsolved)
             else:
-                chosen, solution = _after_singular(e, system, maximize, epsilon, stats)
+                chosen, solution = _after_singular(
+                    e.for_model(mdp), system, maximize, epsilon, stats
+                )
         stats["solve_seconds"] = time.perf_counter() - clock
         stats.update(solution.stats)
         precision = solution.precision

@@ -181,7 +181,7 @@ def reachability_reward(
     except SingularChain as e:
         decimal = decimal_rewards(rewards[system.choices][~risky]) is not None
         if not (exact_solver.may_take_over(mdp, exact) and decimal):
-            raise
+            raise e.for_model(mdp) from None
         # exact policy iteration from the (proper) starting policy has the last word, within
         # the default's budget unless --exact
         singular = e
