@@ -130,7 +130,9 @@ def error_against_storm(
 FLOATING_MODELS = 60
 
 
-@pytest.mark.parametrize("seed", range(FLOATING_MODELS))
+# 3376: Pmax through an end component whose expected steps are not found, bounded by a guess
+# beyond the values (9.4e-15 in doubles, 5.7e-16 in extended precision; the error is 2.5e-17)
+@pytest.mark.parametrize("seed", [*range(FLOATING_MODELS), 3376])
 def test_floating_results_within_their_stated_bound(seed: int, tmp_path: Path) -> None:
     """In doubles (no exact arithmetic), every method's stated bound holds against Storm's
     exact values in every state; where the probabilities are halves and quarters (the doubles

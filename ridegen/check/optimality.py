@@ -310,17 +310,22 @@ def _iterated_bound(
     return bound, sweeps, None
 
 
-def _safe_factor(system: MaybeSystem, maximize: bool) -> np.ndarray:
+def _safe_factor(system: MaybeSystem, maximize: bool, unit: float = ROUNDING) -> np.ndarray:
     """Per row, the factor that rounds its Bellman step towards safety (up for Pmax, down for
-    minima): its own rounding and the doubles' distance from the model's numbers, relative to
-    the row's value (values and constants are non-negative)."""
-    slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system))
-    return 1.0 + slack + 2.0 * ROUNDING if maximize else 1.0 - slack - 2.0 * ROUNDING
+    minima): its own rounding in arithmetic of unit roundoff ``unit`` and the doubles'
+    distance from the model's numbers, relative to the row's value (values and constants are
+    non-negative)."""
+    slack = relative_rounding(np.diff(system.matrix.indptr), _data_error(system), unit)
+    return 1.0 + slack + 2.0 * unit if maximize else 1.0 - slack - 2.0 * unit
 
 
 GUESSES = (1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
 """How far beyond the values (above for Pmax, below for minima) :func:`_guessed_bound` guesses
 the optimum lies, relative to the largest value (1 for probabilities)."""
+
+EXTENDED_GUESS = 4e-16
+"""The first guess where the doubles are the model's numbers (dyadic probabilities), swept in
+:data:`EXTENDED`: a few units of the values' last digit."""
 
 GUESS_SWEEPS = 20
 """Sweeps a guess may take to prove itself (each only moves it towards the values)."""
@@ -353,14 +358,27 @@ def _guessed_bound(
     start = np.clip(start, 0.0, ceiling)
     scale = max(float(np.max(start, initial=0.0)), 1.0)
     sweeps = 0
+    guesses, q = GUESSES, system.q
+    data = _data_error(system)
+    if max(data.matrix, data.constant) == 0.0 and EXTENDED_ROUNDING < ROUNDING:
+        # the doubles are the model's numbers: sweeps in extended precision round so little
+        # that a guess at the values' own last digits can prove itself
+        matrix, to_yes = system.matrix.astype(EXTENDED), system.to_yes.astype(EXTENDED)
+        factor = _safe_factor(system, maximize, EXTENDED_ROUNDING).astype(EXTENDED)
+        start = start.astype(EXTENDED)
+        guesses = (EXTENDED_GUESS, *GUESSES)
+
+        def q(x: np.ndarray) -> np.ndarray:
+            return matrix @ x + to_yes
+
     # minima come here after value iteration from 0 and the steps: the budget left is theirs
-    per_guess = GUESS_SWEEPS if maximize else max(GUESS_SWEEPS, budget // len(GUESSES))
-    for slack in GUESSES:
+    per_guess = GUESS_SWEEPS if maximize else max(GUESS_SWEEPS, budget // len(guesses))
+    for slack in guesses:
         guess = np.clip(start + sign * slack * scale, 0.0, ceiling)
         for _ in range(per_guess):
             if sweeps >= budget:
                 return None, slack * scale, sweeps
-            step = np.clip(system.best(system.q(guess) * factor, maximize), 0.0, ceiling)
+            step = np.clip(system.best(q(guess) * factor, maximize), 0.0, ceiling)
             sweeps += 1
             if np.all(sign * (guess - step) >= 0.0):
                 gap = float(np.max(sign * (step[state_of] - v), initial=0.0))
