@@ -25,6 +25,8 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from ridegen.arrays import group_starts
+
 INT64_MAX = np.iinfo(np.int64).max
 
 
@@ -248,8 +250,7 @@ class MDP:
                 else:
                     all_exact = False
             transition_start.append(len(targets))
-        choice_start = np.zeros(n_states + 1, dtype=np.int64)
-        np.cumsum(counts, out=choice_start[1:])
+        choice_start = group_starts(counts)
         label_arrays: dict[str, np.ndarray] = {}
         for name, members in (labels or {}).items():
             array = np.zeros(n_states, dtype=bool)

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from ridegen.arrays import concatenated_ranges, first_in_groups
+from ridegen.arrays import concatenated_ranges, first_in_groups, group_starts
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import MaybeSystem, attractor, end_components, maybe_system
 from ridegen.check.reach import until
@@ -118,8 +118,7 @@ def _win_or_lose(mdp: MDP, stop_rows: np.ndarray, weights: np.ndarray) -> tuple[
     both = splitting & (part_of > 0) & (part_of < 1)
     lengths[both] = 2
     lengths = np.append(lengths, [1, 1])
-    transition_start = np.zeros(len(lengths) + 1, dtype=np.int64)
-    np.cumsum(lengths, out=transition_start[1:])
+    transition_start = group_starts(lengths)
     target = np.empty(int(transition_start[-1]), dtype=np.int64)
     probability = np.empty(len(target))
     kept = np.flatnonzero(~splitting)

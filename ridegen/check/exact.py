@@ -43,6 +43,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
+from ridegen.arrays import group_starts
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import LU_OPTIONS, MaybeSystem
 from ridegen.errors import RidegenError
@@ -367,8 +368,7 @@ def integer_rows(
         bits += np.log2(extra.astype(np.float64))
     if denominator.dtype == np.int64 and float(bits.max(initial=0.0)) < 60:
         # the lcm is at most the product of the row's denominators: below 2^60, int64 is exact
-        pointer = np.zeros(n_rows + 1, dtype=np.int64)
-        np.cumsum(np.bincount(entry_row, minlength=n_rows), out=pointer[1:])
+        pointer = group_starts(np.bincount(entry_row, minlength=n_rows))
         padded = np.concatenate([denominator, [1]])
         scale = np.lcm.reduceat(padded, pointer[:-1]) if n_rows else pointer[:0]
         scale[pointer[:-1] == pointer[1:]] = 1
@@ -392,8 +392,7 @@ def integer_rows(
             n_rows,
             constants,
         )
-    indptr = np.zeros(system.n_rows + 1, dtype=np.int64)
-    np.cumsum(np.bincount(entry_row[into_maybe], minlength=system.n_rows), out=indptr[1:])
+    indptr = group_starts(np.bincount(entry_row[into_maybe], minlength=system.n_rows))
     return IntegerRows(
         indptr=indptr,
         indices=column[into_maybe],

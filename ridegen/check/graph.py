@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
-from ridegen.arrays import concatenated_ranges, unique, unique_counts
+from ridegen.arrays import concatenated_ranges, group_starts, unique, unique_counts
 from ridegen.mdp import MDP
 
 
@@ -106,8 +106,7 @@ def backward_reachable(
 
 def kept_indptr(indptr: np.ndarray, kept: np.ndarray) -> np.ndarray:
     """The row pointers of a CSR structure after dropping the entries where ``kept`` is False."""
-    before = np.zeros(len(kept) + 1, dtype=np.int64)
-    np.cumsum(kept, out=before[1:])
+    before = group_starts(kept)
     return before[indptr]
 
 

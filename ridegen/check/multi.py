@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
-from ridegen.arrays import concatenated_ranges
+from ridegen.arrays import concatenated_ranges, group_starts
 from ridegen.check.iterate import Precision
 from ridegen.check.lp import LP_TOLERANCE
 from ridegen.check.policy import (
@@ -807,8 +807,7 @@ def _encoded(
     kept = np.where(done, 0, counts)
     ends = (done | may_stop).astype(np.int64)
     per_state = np.concatenate([kept + ends, [1, 1]])
-    choice_start = np.zeros(n + 3, dtype=np.int64)
-    np.cumsum(per_state, out=choice_start[1:])
+    choice_start = group_starts(per_state)
     moving = np.flatnonzero(kept > 0)
     old = concatenated_ranges(mdp.choice_start[moving], mdp.choice_start[moving + 1])
     new = concatenated_ranges(choice_start[moving], choice_start[moving] + kept[moving])
@@ -824,8 +823,7 @@ def _encoded(
     worth_here = worth[stopping]
     split = (worth_here > 0) & (worth_here < 1)
     per_choice[stop_choice] = 1 + split
-    transition_start = np.zeros(n_choices + 1, dtype=np.int64)
-    np.cumsum(per_choice, out=transition_start[1:])
+    transition_start = group_starts(per_choice)
     total = int(transition_start[-1])
     target = np.empty(total, dtype=np.int64)
     probability = np.empty(total)

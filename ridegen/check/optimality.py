@@ -43,6 +43,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ridegen.arrays import group_starts
 from ridegen.check.policy import (
     EXTENDED,
     EXTENDED_ROUNDING,
@@ -483,8 +484,7 @@ def _restrict(system: MaybeSystem, keep: np.ndarray) -> MaybeSystem:
     """``system`` with only the rows in ``keep`` (each state keeps at least one)."""
     index = np.flatnonzero(keep)
     counts = np.bincount(system.row_state[index], minlength=system.n_states)
-    row_start = np.zeros(system.n_states + 1, dtype=np.int64)
-    np.cumsum(counts, out=row_start[1:])
+    row_start = group_starts(counts)
     return replace(
         system,
         row_start=row_start,

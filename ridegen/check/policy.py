@@ -32,6 +32,7 @@ from ridegen.arrays import (
     GroupReduction,
     concatenated_ranges,
     first_in_groups,
+    group_starts,
     unique,
     unique_counts,
 )
@@ -238,8 +239,7 @@ def maybe_system(mdp: MDP, yes: np.ndarray, maybe: np.ndarray) -> MaybeSystem:
     """The equations of the states in ``maybe``, with ``yes`` folded into the constants."""
     states = np.flatnonzero(maybe)
     counts = np.diff(mdp.choice_start)[states]
-    row_start = np.zeros(len(states) + 1, dtype=np.int64)
-    np.cumsum(counts, out=row_start[1:])
+    row_start = group_starts(counts)
     choices = np.flatnonzero(maybe[mdp.choice_state])
     row_state = np.repeat(np.arange(len(states), dtype=np.int64), counts)
     local = np.full(mdp.n_states, -1, dtype=np.int64)
@@ -843,8 +843,7 @@ def end_components(system: MaybeSystem) -> np.ndarray:
     label = np.full(k, -1, dtype=np.int64)
     # per state, the rows of the entries that enter it
     entering_row = entry_row[np.argsort(matrix.indices, kind="stable")]
-    entering_start = np.zeros(k + 1, dtype=np.int64)
-    np.cumsum(np.bincount(matrix.indices, minlength=k), out=entering_start[1:])
+    entering_start = group_starts(np.bincount(matrix.indices, minlength=k))
     while True:
         alive = _without_dead_ends(system, alive, entering_start, entering_row)
         alive_state = np.bincount(system.row_state[alive], minlength=k) > 0
@@ -936,8 +935,7 @@ def collapse_end_components(system: MaybeSystem) -> Quotient:
     counts = np.bincount(own[keep], minlength=size)
     if np.any(counts == 0):
         raise AssertionError("an end component of Q? has no way out: the precomputation is wrong")
-    row_start = np.zeros(size + 1, dtype=np.int64)
-    np.cumsum(counts, out=row_start[1:])
+    row_start = group_starts(counts)
     rows = matrix[keep]
     quotient_matrix = sp.csr_array(
         (rows.data, state_of[rows.indices], rows.indptr), shape=(len(keep), size)

@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ridegen.arrays import concatenated_ranges, first_in_groups
+from ridegen.arrays import concatenated_ranges, first_in_groups, group_starts
 from ridegen.check.policy import attractor, end_components, maybe_system
 from ridegen.check.total import internal_choices
 from ridegen.errors import RidegenError
@@ -135,16 +135,14 @@ def product(
     pairs = np.flatnonzero(seen)
     model_state, automaton_state = np.divmod(pairs, k)
     counts = np.diff(mdp.choice_start)[model_state]
-    choice_start = np.zeros(len(pairs) + 1, dtype=np.int64)
-    np.cumsum(counts, out=choice_start[1:])
+    choice_start = group_starts(counts)
     choices = concatenated_ranges(mdp.choice_start[model_state], mdp.choice_start[model_state + 1])
     settled = np.repeat(sink[automaton_state], counts)
     moving = ~settled
     per_choice = np.where(
         settled, 1, mdp.transition_start[choices + 1] - mdp.transition_start[choices]
     )
-    transition_start = np.zeros(len(choices) + 1, dtype=np.int64)
-    np.cumsum(per_choice, out=transition_start[1:])
+    transition_start = group_starts(per_choice)
     moved = choices[moving]
     entries = concatenated_ranges(mdp.transition_start[moved], mdp.transition_start[moved + 1])
     positions = concatenated_ranges(transition_start[:-1][moving], transition_start[1:][moving])

@@ -24,7 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ridegen.arrays import concatenated_ranges, first_in_groups
+from ridegen.arrays import concatenated_ranges, first_in_groups, group_starts
 from ridegen.check.graph import backward_reachable
 from ridegen.check.policy import MaybeSystem, attractor, end_components, maybe_system
 from ridegen.check.rewards import RewardResult, choice_rewards, reachability_reward
@@ -175,12 +175,10 @@ def stopping_model(
     ]).astype(np.int64)  # fmt: skip
     order = np.lexsort((kind, row_state))
     row_state, origin, added_target = row_state[order], origin[order], added_target[order]
-    choice_start = np.zeros(n + 2, dtype=np.int64)
-    np.cumsum(np.bincount(row_state, minlength=n + 1), out=choice_start[1:])
+    choice_start = group_starts(np.bincount(row_state, minlength=n + 1))
     copies = origin >= 0
     lengths = np.where(copies, np.diff(mdp.transition_start)[np.maximum(origin, 0)], 1)
-    transition_start = np.zeros(len(origin) + 1, dtype=np.int64)
-    np.cumsum(lengths, out=transition_start[1:])
+    transition_start = group_starts(lengths)
     entries = concatenated_ranges(
         mdp.transition_start[origin[copies]], mdp.transition_start[origin[copies] + 1]
     )
@@ -279,8 +277,7 @@ def policy_total_values(
 def restricted_model(mdp: MDP, policy: np.ndarray) -> MDP:
     """The model with only the chosen choice of each state."""
     lengths = np.diff(mdp.transition_start)[policy]
-    transition_start = np.zeros(mdp.n_states + 1, dtype=np.int64)
-    np.cumsum(lengths, out=transition_start[1:])
+    transition_start = group_starts(lengths)
     entries = concatenated_ranges(mdp.transition_start[policy], mdp.transition_start[policy + 1])
     exact = None
     if mdp.exact is not None:

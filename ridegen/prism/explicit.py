@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ridegen.arrays import group_starts
 from ridegen.errors import RidegenError, SourceText
 from ridegen.files import read_source
 from ridegen.mdp import MDP, ExactProbabilities, Variable
@@ -210,8 +211,7 @@ class _Reader:
         codes = text_code[order]
         probability = np.array([float(f) for f in distinct])[codes]
         exact = self._exact(distinct, codes, transition_start, probability, rows.lines[order])
-        choice_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(counts, out=choice_start[1:])
+        choice_start = group_starts(counts)
         return MDP(
             choice_start=choice_start,
             choice_action=choice_action,

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
-from ridegen.arrays import unique
+from ridegen.arrays import group_starts, unique
 from ridegen.errors import RidegenError, SourceText
 from ridegen.mdp import BEYOND_INT64, MDP, NOT_RATIONAL, ExactProbabilities, Variable
 from ridegen.prism import ast
@@ -532,8 +532,7 @@ class _Chunk:
                     prob = np.add.reduceat(prob, starts)
                     if num is not None and den is not None:
                         num, den = merge_exact(num, den, starts)
-                    firsts = np.zeros(len(first) + 1, dtype=np.int64)
-                    np.cumsum(first, out=firsts[1:])
+                    firsts = group_starts(first)
                     counts = firsts[choices.bstart[1:]] - firsts[choices.bstart[:-1]]
             chunks.append(
                 _Chunk(
@@ -592,8 +591,7 @@ def _take(s: _ChoiceSet, order: np.ndarray, exact: bool) -> _ChoiceSet:
     total = int(counts.sum())
     starts = s.bstart[:-1][order]
     gather = np.repeat(starts - (np.cumsum(counts) - counts), counts) + np.arange(total)
-    bstart = np.zeros(len(order) + 1, dtype=np.int64)
-    np.cumsum(counts, out=bstart[1:])
+    bstart = group_starts(counts)
     return _ChoiceSet(
         rows=s.rows[order],
         bstart=bstart,
@@ -1195,8 +1193,7 @@ class _Explorer:
         for v in np.flatnonzero(table.assigned.any(axis=0)).tolist():
             old = (values[brow, v] - layout.low[v]) * layout.stride[v]
             delta[:, layout.word[v]] -= np.where(table.assigned[upd, v], old, 0)
-        bstart = np.zeros(len(rows) + 1, dtype=np.int64)
-        np.cumsum(n_upd, out=bstart[1:])
+        bstart = group_starts(n_upd)
         return _ChoiceSet(
             rows=rows,
             bstart=bstart,
@@ -1298,8 +1295,7 @@ class _Explorer:
             if exact:
                 num, den = num.ravel(), den.ravel()
         else:
-            bstart = np.zeros(n + 1, dtype=np.int64)
-            np.cumsum(keep.sum(axis=1), out=bstart[1:])
+            bstart = group_starts(keep.sum(axis=1))
             prob, delta = prob[keep], delta[keep]
             if exact:
                 num, den = num[keep], den[keep]
@@ -1660,8 +1656,7 @@ class _Explorer:
             if not ok:
                 self._drop_exact(BEYOND_INT64)
                 num = den = None
-        bstart = np.zeros(pairs + 1, dtype=np.int64)
-        np.cumsum(sizes, out=bstart[1:])
+        bstart = group_starts(sizes)
         return _ChoiceSet(
             rows=a.rows[pa],
             bstart=bstart,
@@ -1705,8 +1700,7 @@ class _Explorer:
             settled = self._label_array(self.terminal, self._columns(found), found)
             stuck = dead[~settled]
             self.terminal_states = int(settled.sum())
-        choice_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(choices_of, out=choice_start[1:])
+        choice_start = group_starts(choices_of)
         del choices_of
         n_choices = int(choice_start[-1])
         act = np.zeros(n_choices, dtype=np.int32)
@@ -1721,8 +1715,7 @@ class _Explorer:
             act[place] = c.actions
             counts[place] = c.counts
         del free
-        transition_start = np.zeros(n_choices + 1, dtype=np.int64)
-        np.cumsum(counts, out=transition_start[1:])
+        transition_start = group_starts(counts)
         n_transitions = int(transition_start[-1])
         target = np.empty(n_transitions, dtype=np.int64)
         prob = np.empty(n_transitions, dtype=np.float64)

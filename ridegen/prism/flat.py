@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order
 
-from ridegen.arrays import unique
+from ridegen.arrays import group_starts, unique
 from ridegen.errors import SourceText
 from ridegen.mdp import MDP, ExactProbabilities, Variable
 from ridegen.numbers import unreadable
@@ -349,11 +349,9 @@ class FlatModel:
         choices_per_state = np.bincount(state_of_choice, minlength=n)
         if np.any(choices_per_state == 0):
             raise _NotFlat  # deadlocks: the general path fixes and reports them
-        update_start = np.zeros(len(source_value) + 1, dtype=np.int64)
-        np.cumsum(counts, out=update_start[1:])
+        update_start = group_starts(counts)
         lengths = counts[live]
-        transition_start = np.zeros(len(live) + 1, dtype=np.int64)
-        np.cumsum(lengths, out=transition_start[1:])
+        transition_start = group_starts(lengths)
         gather: np.ndarray | None = None  # where each transition's update is; None: in place
         if not in_file_order:
             gather = np.repeat(update_start[live] - transition_start[:-1], lengths) + np.arange(
@@ -375,8 +373,7 @@ class FlatModel:
         remap = np.zeros(len(self.actions), dtype=np.int32)
         remap[used] = np.arange(len(used), dtype=np.int32)
         names_by_index = {index: name for name, index in self.actions.items()}
-        choice_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(choices_per_state, out=choice_start[1:])
+        choice_start = group_starts(choices_per_state)
         state_values = values[reachable].reshape(-1, 1)
         mdp = MDP(
             choice_start=choice_start,
