@@ -77,6 +77,9 @@ BEYOND_INT64 = (
 )
 """Why a built model's probabilities are floating-point (:attr:`MDP.floating`)."""
 
+UNBOUNDED_EXACT = "Storm's exact engine (storm --exact), whose integers are unbounded"
+"""Where to turn when the exact numbers are :data:`BEYOND_INT64` (the hints that say so)."""
+
 
 @dataclass(eq=False)
 class MDP:

@@ -47,7 +47,7 @@ from ridegen.arrays import group_starts
 from ridegen.check.iterate import Precision
 from ridegen.check.policy import LU_OPTIONS, MaybeSystem
 from ridegen.errors import RidegenError
-from ridegen.mdp import BEYOND_INT64, MDP
+from ridegen.mdp import BEYOND_INT64, MDP, UNBOUNDED_EXACT
 
 AUTO_EXACT_STATES = 20_000
 """exact=None tries exact values only up to this many maybe states (beyond, the integer rows
@@ -217,11 +217,7 @@ def require_exact_probabilities(mdp: MDP) -> None:
                 f"exact values need exact transition probabilities, and this model's are "
                 f"floating-point: {mdp.floating}",
                 hint="drop --exact to compute in floating point"
-                + (
-                    ", or try Storm's exact engine (storm --exact), whose integers are unbounded"
-                    if mdp.floating == BEYOND_INT64
-                    else ""
-                ),
+                + (f", or try {UNBOUNDED_EXACT}" if mdp.floating == BEYOND_INT64 else ""),
             )
         raise RidegenError(
             "exact values need exact transition probabilities, and this model has none",

@@ -38,7 +38,7 @@ from ridegen.arrays import (
 )
 from ridegen.check.graph import check_sets, kept_indptr, prob0a, prob1a
 from ridegen.errors import RidegenError
-from ridegen.mdp import BEYOND_INT64, MDP
+from ridegen.mdp import BEYOND_INT64, MDP, UNBOUNDED_EXACT
 
 DIRECT_SOLVE_STATES = 2000
 """Chains up to this size are solved by sparse LU outright (well under 0.1 s at any structure)."""
@@ -112,7 +112,7 @@ class SingularChain(RidegenError):
         error = SingularChain(self.message, self.reason, self.rounded_away)
         error.hint = (
             f"the exact mode cannot take this model: its probabilities are floating-point "
-            f"({BEYOND_INT64}); Storm's exact engine (storm --exact) may"
+            f"({BEYOND_INT64}); try {UNBOUNDED_EXACT}"
         )
         return error
 
